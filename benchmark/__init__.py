@@ -1,0 +1,1 @@
+"""The ACL benchmark: experiments, launcher, statistics, tables and plots; and the demo."""

@@ -1,0 +1,1 @@
+"""Environments (Stump Tracks, Parkour) on pymunk with the gymnasium API, and env workers."""

@@ -1,0 +1,189 @@
+"""Turns a BodySpec into pymunk bodies, shapes and constraints, and drives them at run time.
+
+`build_walker(space, spec, x, ground_y)` adds one embodiment to a fresh space, standing with its
+lowest point on `ground_y` and its root part at horizontal position `x`, every joint at its
+`init_angle` (so the joints are satisfied from the first step). The returned `Walker` applies
+actions to the motors, reads joint states and tracks terrain contacts.
+"""
+
+from __future__ import annotations
+
+import math
+
+import pymunk
+
+from env_service.bodies.spec import BodySpec
+from env_service.constants import (
+    CAT_TERRAIN,
+    CAT_WALKER,
+    COLLTYPE_PART_BASE,
+    COLLTYPE_TERRAIN,
+    GROUND_FRICTION,
+    JOINT_ERROR_BIAS,
+)
+
+WALKER_GROUP = 1
+WALKER_FILTER = pymunk.ShapeFilter(group=WALKER_GROUP, categories=CAT_WALKER, mask=CAT_TERRAIN)
+
+
+def _rotate(p, angle):
+    c, s = math.cos(angle), math.sin(angle)
+    return (c * p[0] - s * p[1], s * p[0] + c * p[1])
+
+
+def spawn_poses(spec: BodySpec) -> dict[str, tuple[float, float, float]]:
+    """(x, y, angle) of every part with the root at the origin and joints at init_angle."""
+    poses = {spec.parts[0].name: (0.0, 0.0, 0.0)}
+    for j in spec.joints:
+        px, py, pa = poses[j.parent]
+        ax, ay = _rotate(j.parent_anchor, pa)
+        angle = pa + j.init_angle
+        cx, cy = _rotate(j.child_anchor, angle)
+        poses[j.child] = (px + ax - cx, py + ay - cy, angle)
+    return poses
+
+
+def _lowest_point(spec: BodySpec, poses) -> float:
+    low = math.inf
+    for part in spec.parts:
+        x, y, a = poses[part.name]
+        for poly in part.polygons:
+            for v in poly:
+                low = min(low, y + _rotate(v, a)[1])
+    return low
+
+
+class Walker:
+    """Run-time handle on one built embodiment."""
+
+    def __init__(self, spec: BodySpec, bodies: dict[str, pymunk.Body], motors, motor_bodies):
+        self.spec = spec
+        self.bodies = bodies
+        self.head = bodies[spec.head]
+        self.motors: list[pymunk.SimpleMotor] = motors
+        self._motor_bodies = motor_bodies  # (parent body, child body) per motor
+        self._speeds = [j.motor.speed for j in spec.motors]
+        self._torques = [j.motor.torque for j in spec.motors]
+        self._offsets = [j.obs_angle_offset for j in spec.motors]
+        part_index = {p.name: i for i, p in enumerate(spec.parts)}
+        self._contact_of_motor = [
+            None if j.contact_part is None else part_index[j.contact_part] for j in spec.motors
+        ]
+        self.contacts = [0] * len(spec.parts)  # live terrain-contact count per part
+        self.fallen = False  # a critical part has touched the terrain
+
+    def apply_action(self, action) -> None:
+        for motor, speed, torque, a in zip(self.motors, self._speeds, self._torques, action):
+            a = float(a)
+            if a > 0.0:
+                motor.rate = -speed  # Chipmunk drives (child.w - parent.w) towards -rate
+                motor.max_force = torque * min(a, 1.0)
+            elif a < 0.0:
+                motor.rate = speed
+                motor.max_force = torque * min(-a, 1.0)
+            else:
+                motor.rate = 0.0
+                motor.max_force = 0.0
+
+    def joint_observation(self) -> list[float]:
+        out: list[float] = []
+        contacts = self.contacts
+        for (pa, pb), speed, off, ci in zip(
+            self._motor_bodies, self._speeds, self._offsets, self._contact_of_motor
+        ):
+            out.append(pb.angle - pa.angle + off)
+            out.append((pb.angular_velocity - pa.angular_velocity) / speed)
+            if ci is not None:
+                out.append(1.0 if contacts[ci] > 0 else 0.0)
+        return out
+
+    def joint_angles(self) -> list[float]:
+        return [pb.angle - pa.angle for pa, pb in self._motor_bodies]
+
+    def shapes(self):
+        for body in self.bodies.values():
+            yield from body.shapes
+
+
+def _mixed_friction(box2d_friction: float) -> float:
+    # pymunk multiplies the two coefficients; Box2D takes sqrt(f1 * f2). Pick the part's
+    # coefficient so that part x ground gives the Box2D value.
+    return math.sqrt(GROUND_FRICTION * box2d_friction) / GROUND_FRICTION
+
+
+def build_walker(space: pymunk.Space, spec: BodySpec, x: float, ground_y: float,
+                 clearance: float = 0.0) -> Walker:
+    spec.validate()
+    poses = spawn_poses(spec)
+    dy = ground_y + clearance - _lowest_point(spec, poses)
+    bodies: dict[str, pymunk.Body] = {}
+    to_add = []
+    for index, part in enumerate(spec.parts):
+        px, py, pa = poses[part.name]
+        body = pymunk.Body()
+        body.position = (x + px, dy + py)
+        body.angle = pa
+        shapes = []
+        for poly in part.polygons:
+            shape = pymunk.Poly(body, poly)
+            shape.density = part.density
+            shape.friction = _mixed_friction(part.friction)
+            shape.elasticity = 0.0
+            shape.filter = WALKER_FILTER
+            shape.collision_type = COLLTYPE_PART_BASE + index
+            shapes.append(shape)
+        bodies[part.name] = body
+        to_add.append(body)
+        to_add.extend(shapes)
+    space.add(*to_add)
+
+    motors, motor_bodies, constraints = [], [], []
+    for j in spec.joints:
+        a, b = bodies[j.parent], bodies[j.child]
+        pivot = pymunk.PivotJoint(a, b, j.parent_anchor, j.child_anchor)
+        pivot.error_bias = JOINT_ERROR_BIAS
+        constraints.append(pivot)
+        if j.limits is not None:
+            limit = pymunk.RotaryLimitJoint(a, b, j.limits[0], j.limits[1])
+            limit.error_bias = JOINT_ERROR_BIAS
+            constraints.append(limit)
+        if j.motor is not None:
+            motor = pymunk.SimpleMotor(a, b, 0.0)
+            motor.max_force = 0.0
+            constraints.append(motor)
+            motors.append(motor)
+            motor_bodies.append((a, b))
+    for c in constraints:
+        c.collide_bodies = False
+    space.add(*constraints)
+
+    walker = Walker(spec, bodies, motors, motor_bodies)
+    _track_contacts(space, spec, walker)
+    return walker
+
+
+def _track_contacts(space: pymunk.Space, spec: BodySpec, walker: Walker) -> None:
+    for index, part in enumerate(spec.parts):
+        if not (part.critical or part.contact_sensor):
+            continue
+        begin, separate = _contact_callbacks(walker, index, part.critical, part.contact_sensor)
+        space.on_collision(COLLTYPE_TERRAIN, COLLTYPE_PART_BASE + index,
+                           begin=begin, separate=separate)
+
+
+def _contact_callbacks(walker: Walker, index: int, critical: bool, sensor: bool):
+    # The callbacks close over this episode's walker: a separate() fired while an old space is
+    # freed only touches the old walker.
+    contacts = walker.contacts
+
+    def begin(arbiter, space, data):
+        if critical:
+            walker.fallen = True
+        if sensor:
+            contacts[index] += 1
+
+    def separate(arbiter, space, data):
+        if sensor:
+            contacts[index] -= 1
+
+    return begin, separate

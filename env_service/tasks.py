@@ -1,0 +1,47 @@
+"""Stump Tracks task parameters: names, defaults, benchmark bounds and validation."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from numbers import Real
+
+import numpy as np
+
+PARAM_NAMES = ("stump_height", "obstacle_spacing")
+DEFAULT_TASK = {"stump_height": 0.0, "obstacle_spacing": 6.0}
+# Benchmark bounds (the env itself accepts any finite value).
+BOUNDS = {"stump_height": (0.0, 3.0), "obstacle_spacing": (0.0, 6.0)}
+
+
+def _as_float(name: str, value) -> float:
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (Real, np.floating, np.integer)):
+        raise ValueError(f"task parameter {name!r} must be a real number, got {type(value).__name__}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise ValueError(f"task parameter {name!r} must be finite, got {value}")
+    return value
+
+
+def validate_task(task, base: Mapping[str, float] | None = None) -> dict[str, float]:
+    """Merge `task` over `base` (default task when None) and return a clean dict of floats.
+
+    `task` is a mapping of parameter names (a subset is fine) or a length-2 sequence in
+    PARAM_NAMES order. Raises ValueError on unknown names, non-numbers, NaN or inf.
+    """
+    out = dict(DEFAULT_TASK if base is None else base)
+    if isinstance(task, Mapping):
+        unknown = sorted(str(k) for k in task if k not in PARAM_NAMES)
+        if unknown:
+            raise ValueError(f"unknown task parameter(s) {unknown}; expected {list(PARAM_NAMES)}")
+        items = task.items()
+    elif isinstance(task, (Sequence, np.ndarray)) and not isinstance(task, (str, bytes)):
+        if len(task) != len(PARAM_NAMES):
+            raise ValueError(f"a task vector needs {len(PARAM_NAMES)} values {list(PARAM_NAMES)}, "
+                             f"got {len(task)}")
+        items = zip(PARAM_NAMES, task)
+    else:
+        raise ValueError(f"a task must be a mapping or a sequence, got {type(task).__name__}")
+    for name, value in items:
+        out[name] = _as_float(name, value)
+    return out

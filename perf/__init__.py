@@ -1,0 +1,1 @@
+"""Measurements of the software itself; each script prints one JSON object as its last line."""

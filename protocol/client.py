@@ -1,0 +1,303 @@
+"""The client SDK: ``TeacherClient`` asks a teacher daemon for tasks and reports episodes.
+
+    with TeacherClient("my-run", connect="tcp/127.0.0.1:7447") as teacher:
+        teacher.wait_until_ready(10)
+        teacher.create(teacher="alp_gmm", space="stump_tracks", expert_knowledge="low", seed=0)
+        task = teacher.sample_task()              # Task(id, params: np.ndarray, named: dict)
+        ...                                       # run the episode in any environment
+        teacher.report_episode(task, episodic_return, success=None, length=n_steps)
+
+Delivery guarantees: every request carries (client id, sequence number).  A request that gets no
+answer (daemon restarting, network hiccup) is re-sent with the same sequence number until it is
+acknowledged or ``retry_deadline`` passes; the daemon treats a re-sent request idempotently, so a
+report is counted exactly once and a re-sent sample returns the same tasks.  Reports are buffered
+up to ``report_batch_size`` and sent as one batch (``flush()`` sends what is buffered; closing the
+client flushes).  Error replies raise the matching :mod:`protocol.errors` exception.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+import uuid
+from collections import deque
+from typing import Any, Callable, Iterable, Mapping, Sequence
+
+import numpy as np
+import zenoh
+
+from .errors import ErrorCode, TeacherError, TeacherUnavailable, UnknownTask, error_for
+from .keys import Keys, check_name
+from .messages import (ControlRequest, CreateSpec, EpisodeReport, ErrorReply, ReportReply, ReportRequest,
+                       SampleReply, SampleRequest, StepBatch, StepRecord, decode_reply, encode_info_request, unpack)
+from .session import DEFAULT_ENDPOINT, SessionOptions, open_session
+from .task import Task
+
+log = logging.getLogger("tma.client")
+
+
+class TeacherClient:
+    """A remote curriculum.  Not thread-safe: use one client per thread or process."""
+
+    def __init__(
+        self,
+        curriculum: str,
+        *,
+        connect: str | Sequence[str] = DEFAULT_ENDPOINT,
+        namespace: str | None = None,
+        root: str = "tma",
+        session: zenoh.Session | None = None,
+        session_options: SessionOptions | None = None,
+        client_id: str | None = None,
+        request_timeout: float = 2.0,
+        retry_deadline: float = 60.0,
+        report_batch_size: int = 1,
+        prefetch: int = 0,
+    ):
+        self.curriculum = check_name(curriculum, "curriculum name")
+        self.client_id = check_name(client_id or f"client-{uuid.uuid4().hex[:12]}", "client id")
+        if report_batch_size < 1:
+            raise ValueError("report_batch_size must be >= 1")
+        if prefetch < 0:
+            raise ValueError("prefetch must be >= 0")
+        connect = [connect] if isinstance(connect, str) else list(connect)
+        self._options = session_options or SessionOptions(connect=connect, namespace=namespace)
+        self._external_session = session
+        self._session: zenoh.Session | None = session
+        self.keys = Keys(root)
+        self.request_timeout = request_timeout
+        self.retry_deadline = retry_deadline
+        self.report_batch_size = report_batch_size
+        self.prefetch = prefetch
+        self._queriers: dict[str, Any] = {}
+        self._sample_seq = 0
+        self._report_seq = 0
+        self._step_seq = 0
+        self._buffer: list[EpisodeReport] = []
+        self._outstanding: set[int] = set()
+        self._prefetched: deque[Task] = deque()
+        self._names: tuple[str, ...] | None = None
+        self._subscribers: list[Any] = []
+        self._step_publisher: Any = None
+
+    # ------------------------------------------------------------------------------ lifecycle
+
+    def open(self) -> "TeacherClient":
+        if self._session is None:
+            self._session = open_session(self._options)
+        return self
+
+    def close(self, flush: bool = True) -> None:
+        """Flush buffered reports (unless ``flush=False``) and close the session if we opened it."""
+        try:
+            if flush and self._session is not None and self._buffer:
+                self.flush()
+        finally:
+            for handle in [*self._subscribers, *self._queriers.values(), self._step_publisher]:
+                if handle is not None:
+                    try:
+                        handle.undeclare()
+                    except Exception:
+                        pass
+            self._subscribers, self._queriers, self._step_publisher = [], {}, None
+            if self._session is not None and self._external_session is None:
+                self._session.close()
+            self._session = None
+
+    def __enter__(self) -> "TeacherClient":
+        return self.open()
+
+    def __exit__(self, exc_type: Any, *rest: Any) -> None:
+        self.close(flush=exc_type is None)
+
+    def wait_until_ready(self, timeout: float = 10.0) -> list[str]:
+        """Block until a teacher daemon's liveliness token is visible; returns the daemon ids."""
+        session = self._require_session()
+        deadline = time.monotonic() + timeout
+        while True:
+            ids = [str(r.ok.key_expr).rsplit("/", 1)[-1]
+                   for r in session.liveliness().get(self.keys.alive_teacher_any(), timeout=min(1.0, timeout))
+                   if r.ok is not None]
+            if ids:
+                return sorted(ids)
+            if time.monotonic() >= deadline:
+                raise TeacherUnavailable(f"no teacher daemon became ready within {timeout:.1f} s "
+                                         f"(connect={list(self._options.connect)}, namespace={self._options.namespace})")
+            time.sleep(0.05)
+
+    # ------------------------------------------------------------------------------ control
+
+    def create(self, teacher: str, space: str | Mapping[str, Any], expert_knowledge: str = "low", *,
+               hyperparameters: Mapping[str, Any] | None = None, seed: int = 0, scale_reward: bool = False,
+               rugged_seed: int | None = None, exist_ok: bool = True) -> dict[str, Any]:
+        """Create the curriculum (or attach to it when it exists with the same config and ``exist_ok``)."""
+        spec = CreateSpec(teacher=teacher, space=space if isinstance(space, str) else dict(space),
+                          expert_knowledge=expert_knowledge, hyperparameters=dict(hyperparameters or {}),
+                          seed=seed, scale_reward=scale_reward, rugged_seed=rugged_seed)
+        reply = self._control(ControlRequest("create", spec, exist_ok), ("created", "space"))
+        self._learn_space(reply)
+        return reply
+
+    def attach(self) -> dict[str, Any]:
+        """Attach to an existing curriculum; returns its description."""
+        return self.describe()
+
+    def describe(self) -> dict[str, Any]:
+        reply = self._control(ControlRequest("describe"), ("space", "teacher", "stats"))
+        self._learn_space(reply)
+        return reply
+
+    def stats(self) -> dict[str, Any]:
+        return self._control(ControlRequest("stats"), ("stats",))["stats"]
+
+    def snapshot(self) -> str:
+        """Ask the daemon to snapshot now; returns the digest of the curriculum's state."""
+        return self._control(ControlRequest("snapshot"), ("digest",))["digest"]
+
+    def delete(self) -> None:
+        self._control(ControlRequest("delete"), ("deleted",))
+
+    def daemon_info(self, daemon_id: str) -> dict[str, Any]:
+        data = self._request(self.keys.daemon_info(daemon_id), encode_info_request())
+        return decode_reply(data, "info", ("daemon_id", "curricula"))
+
+    # ------------------------------------------------------------------------------ tasks
+
+    def sample_task(self) -> Task:
+        if self.prefetch:
+            if not self._prefetched:
+                self._prefetched.extend(self._sample(self.prefetch))
+            return self._prefetched.popleft()
+        return self._sample(1)[0]
+
+    def sample_tasks(self, n: int) -> list[Task]:
+        if n < 1:
+            raise ValueError("n must be >= 1")
+        out: list[Task] = []
+        while self._prefetched and len(out) < n:
+            out.append(self._prefetched.popleft())
+        if len(out) < n:
+            out.extend(self._sample(n - len(out)))
+        return out
+
+    def _sample(self, n: int) -> list[Task]:
+        names = self._space_names()
+        payload = SampleRequest(self.client_id, self._sample_seq, n).encode()
+        reply = SampleReply.decode(self._request(self.keys.teacher(self.curriculum, "sample"), payload))
+        self._sample_seq += 1
+        tasks = [Task(t.task_id, np.asarray(t.params, dtype=np.float64), names) for t in reply.tasks]
+        self._outstanding.update(t.id for t in tasks)
+        return tasks
+
+    def report_episode(self, task: Task | int, episodic_return: float, success: bool | None = None,
+                       length: int | None = None) -> None:
+        """Buffer one episode's outcome; sent when the buffer holds ``report_batch_size`` reports."""
+        task_id = task.id if isinstance(task, Task) else int(task)
+        episodic_return = float(episodic_return)
+        if not np.isfinite(episodic_return):
+            raise ValueError(f"episodic_return must be finite, got {episodic_return}")
+        if isinstance(task, Task) and task_id not in self._outstanding:
+            raise UnknownTask(f"task {task_id} is not awaiting a report from this client "
+                              "(already reported, or sampled by another client)")
+        self._outstanding.discard(task_id)
+        self._buffer.append(EpisodeReport(task_id, episodic_return,
+                                          None if success is None else bool(success),
+                                          None if length is None else int(length)))
+        if len(self._buffer) >= self.report_batch_size:
+            self.flush()
+
+    def flush(self) -> None:
+        """Send buffered reports and wait for the acknowledgement (re-sending until it comes)."""
+        while self._buffer:
+            batch = self._buffer[:4096]
+            payload = ReportRequest(self.client_id, self._report_seq, batch).encode()
+            try:
+                ReportReply.decode(self._request(self.keys.teacher(self.curriculum, "report"), payload))
+            except TeacherError as exc:
+                if isinstance(exc, TeacherUnavailable):
+                    raise  # keep the batch: a later flush re-sends it with the same seq
+                del self._buffer[:len(batch)]
+                self._report_seq += 1
+                exc.reports = batch  # type: ignore[attr-defined]  # the rejected reports, for inspection
+                raise
+            del self._buffer[:len(batch)]
+            self._report_seq += 1
+
+    @property
+    def buffered_reports(self) -> int:
+        return len(self._buffer)
+
+    def report_steps(self, records: Iterable[StepRecord | Mapping[str, Any]]) -> None:
+        """Publish per-step records (for teachers that use them); not acknowledged."""
+        items = [r if isinstance(r, StepRecord) else StepRecord(int(r["task_id"]), float(r["reward"]),
+                                                                  bool(r["done"]), r.get("obs"))
+                 for r in records]
+        if not items:
+            return
+        if self._step_publisher is None:
+            self._step_publisher = self._require_session().declare_publisher(self.keys.teacher(self.curriculum, "step"))
+        self._step_publisher.put(StepBatch(self.client_id, self._step_seq, items).encode())
+        self._step_seq += 1
+
+    def subscribe_monitor(self, callback: Callable[[dict[str, Any]], None]) -> None:
+        """Call ``callback`` with every monitor message (stats, teacher state, non-exploratory samples)."""
+        def on_sample(sample: zenoh.Sample) -> None:
+            try:
+                callback(unpack(sample.payload.to_bytes()))
+            except Exception:
+                log.exception("monitor callback failed")
+        self._subscribers.append(self._require_session().declare_subscriber(
+            self.keys.teacher(self.curriculum, "monitor"), on_sample))
+
+    # ------------------------------------------------------------------------------ plumbing
+
+    def _require_session(self) -> zenoh.Session:
+        if self._session is None:
+            raise RuntimeError("the client is not open: use 'with TeacherClient(...)' or call open()")
+        return self._session
+
+    def _space_names(self) -> tuple[str, ...]:
+        if self._names is None:
+            self.describe()
+        return self._names  # type: ignore[return-value]
+
+    def _learn_space(self, reply: Mapping[str, Any]) -> None:
+        self._names = tuple(d["name"] for d in reply["space"]["dims"])
+
+    def _control(self, request: ControlRequest, required: Sequence[str]) -> dict[str, Any]:
+        data = self._request(self.keys.teacher(self.curriculum, "control"), request.encode())
+        return decode_reply(data, request.op, required)
+
+    def _request(self, key: str, payload: bytes) -> bytes:
+        """One request/reply, re-sent until answered or the retry deadline passes."""
+        querier = self._queriers.get(key)
+        if querier is None:
+            querier = self._queriers[key] = self._require_session().declare_querier(key, timeout=self.request_timeout)
+        deadline = time.monotonic() + self.retry_deadline
+        backoff = 0.02
+        last_problem = "no daemon answered"
+        while True:
+            for reply in querier.get(payload=payload):
+                if reply.ok is not None:
+                    return reply.ok.payload.to_bytes()
+                error = _decode_error(reply.err.payload.to_bytes())
+                if error is not None:
+                    raise error
+                last_problem = f"transport error: {reply.err.payload.to_bytes()[:200]!r}"
+                break
+            if time.monotonic() >= deadline:
+                raise TeacherUnavailable(f"{key}: {last_problem} within {self.retry_deadline:.1f} s")
+            time.sleep(backoff)
+            backoff = min(backoff * 2, 0.5)
+
+
+def _decode_error(data: bytes) -> TeacherError | None:
+    """The protocol error in an error reply, or None for zenoh's own errors (e.g. 'Timeout')."""
+    try:
+        error = ErrorReply.decode(data)
+    except TeacherError:
+        return None
+    return error_for(error.code, error.message)
+
+
+__all__ = ["TeacherClient", "ErrorCode"]

@@ -1,0 +1,393 @@
+"""Message types of protocol v1: encoding, and strict validation on decode.
+
+Every message is a msgpack map with ``"v": 1``.  Decoding checks the version first (a mismatch is
+``VERSION_MISMATCH``), then that exactly the known fields are present, each with its type and
+bounds (anything else is ``BAD_REQUEST``).  No other package builds or parses raw wire dicts.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Callable, Mapping, Sequence
+
+import msgpack
+
+from .errors import BadRequest, ErrorCode, VersionMismatch
+from .keys import NAME_RE, PROTOCOL_VERSION
+
+MAX_PAYLOAD_BYTES = 4 * 1024 * 1024
+MAX_BATCH = 4096
+MAX_DIMS = 32
+MAX_SEQ = 2**63 - 1
+MAX_HYPERPARAMETERS = 64
+MAX_MESSAGE_CHARS = 4096
+CONTROL_OPS = ("create", "describe", "stats", "delete", "snapshot")
+
+Checker = Callable[[Any, str], Any]
+
+
+# ----------------------------------------------------------------------------------------- codec
+
+def pack(obj: Mapping[str, Any]) -> bytes:
+    return msgpack.packb(obj, use_bin_type=True)
+
+
+def unpack(data: bytes) -> dict[str, Any]:
+    """Decode a message map and check its version; raises BadRequest / VersionMismatch."""
+    if len(data) > MAX_PAYLOAD_BYTES:
+        raise BadRequest(f"payload of {len(data)} bytes exceeds the {MAX_PAYLOAD_BYTES}-byte limit")
+    try:
+        obj = msgpack.unpackb(data, raw=False, strict_map_key=True)
+    except Exception as exc:  # msgpack raises several unrelated types for bad bytes
+        raise BadRequest(f"payload is not valid msgpack: {type(exc).__name__}") from None
+    if not isinstance(obj, dict):
+        raise BadRequest(f"a message must be a map, got {type(obj).__name__}")
+    if "v" not in obj:
+        raise BadRequest("missing protocol version field 'v'")
+    version = obj["v"]
+    if version != PROTOCOL_VERSION or isinstance(version, bool):
+        raise VersionMismatch(f"protocol version {version!r} is not supported; this side speaks v{PROTOCOL_VERSION}")
+    return obj
+
+
+# -------------------------------------------------------------------------------------- checkers
+
+def _fields(obj: Mapping[str, Any], what: str, required: Mapping[str, Checker],
+            optional: Mapping[str, Checker] | None = None) -> dict[str, Any]:
+    optional = optional or {}
+    keys = set(obj)
+    keys.discard("v")
+    missing = [k for k in required if k not in keys]
+    if missing:
+        raise BadRequest(f"{what}: missing field(s) {missing}")
+    unknown = sorted(keys - set(required) - set(optional))
+    if unknown:
+        raise BadRequest(f"{what}: unknown field(s) {unknown}")
+    out = {k: check(obj[k], f"{what}.{k}") for k, check in required.items()}
+    for k, check in optional.items():  # an optional field may be absent or nil
+        out[k] = check(obj[k], f"{what}.{k}") if obj.get(k) is not None else None
+    return out
+
+
+def _int(low: int = 0, high: int = MAX_SEQ) -> Checker:
+    def check(value: Any, path: str) -> int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise BadRequest(f"{path} must be an integer, got {type(value).__name__}")
+        if not low <= value <= high:
+            raise BadRequest(f"{path}={value} is outside [{low}, {high}]")
+        return value
+    return check
+
+
+def _float(value: Any, path: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise BadRequest(f"{path} must be a number, got {type(value).__name__}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise BadRequest(f"{path} must be finite, got {value}")
+    return value
+
+
+def _bool(value: Any, path: str) -> bool:
+    if not isinstance(value, bool):
+        raise BadRequest(f"{path} must be a bool, got {type(value).__name__}")
+    return value
+
+
+def _name(value: Any, path: str) -> str:
+    if not isinstance(value, str) or not NAME_RE.match(value):
+        raise BadRequest(f"{path} must be a name of 1-64 characters from A-Z a-z 0-9 _ . -, got {value!r}")
+    return value
+
+
+def _text(value: Any, path: str) -> str:
+    if not isinstance(value, str) or len(value) > MAX_MESSAGE_CHARS:
+        raise BadRequest(f"{path} must be a string of at most {MAX_MESSAGE_CHARS} characters")
+    return value
+
+
+def _optional(check: Checker) -> Checker:
+    def wrapped(value: Any, path: str) -> Any:
+        return None if value is None else check(value, path)
+    return wrapped
+
+
+def _list(check: Checker, low: int = 0, high: int = MAX_BATCH) -> Checker:
+    def wrapped(value: Any, path: str) -> list:
+        if not isinstance(value, (list, tuple)):
+            raise BadRequest(f"{path} must be a list, got {type(value).__name__}")
+        if not low <= len(value) <= high:
+            raise BadRequest(f"{path} must hold {low} to {high} items, got {len(value)}")
+        return [check(v, f"{path}[{i}]") for i, v in enumerate(value)]
+    return wrapped
+
+
+def _map(value: Any, path: str) -> dict:
+    if not isinstance(value, dict):
+        raise BadRequest(f"{path} must be a map, got {type(value).__name__}")
+    return value
+
+
+def _scalar(value: Any, path: str) -> bool | int | float:
+    if isinstance(value, bool):
+        return value
+    if isinstance(value, int):
+        return value
+    return _float(value, path)
+
+
+def _hyperparameters(value: Any, path: str) -> dict[str, Any]:
+    value = _map(value, path)
+    if len(value) > MAX_HYPERPARAMETERS:
+        raise BadRequest(f"{path} holds more than {MAX_HYPERPARAMETERS} entries")
+    out = {}
+    for k, v in value.items():
+        if not isinstance(k, str) or not 0 < len(k) <= 64:
+            raise BadRequest(f"{path} keys must be strings of 1-64 characters")
+        out[k] = _scalar(v, f"{path}.{k}")
+    return out
+
+
+def _space_dim(value: Any, path: str) -> dict[str, Any]:
+    f = _fields(_map(value, path), path, {"name": _text, "low": _float, "high": _float})
+    return f
+
+
+def _space(value: Any, path: str) -> str | dict[str, Any]:
+    """A built-in space name, or ``{"dims": [...], "easy"?, "reward_range"?, "name"?}``."""
+    if isinstance(value, str):
+        return _name(value, path)
+    f = _fields(_map(value, path), path, {"dims": _list(_space_dim, 1, MAX_DIMS)},
+                {"easy": _list(_float, 1, MAX_DIMS), "reward_range": _list(_float, 2, 2), "name": _name})
+    return {k: v for k, v in f.items() if v is not None}
+
+
+# -------------------------------------------------------------------------------------- messages
+
+@dataclass(frozen=True)
+class CreateSpec:
+    """What a curriculum is made of (the body of a ``create`` control request)."""
+
+    teacher: str
+    space: str | dict[str, Any]
+    expert_knowledge: str = "low"
+    hyperparameters: dict[str, Any] = field(default_factory=dict)
+    seed: int = 0
+    scale_reward: bool = False
+    rugged_seed: int | None = None
+
+    def to_wire(self) -> dict[str, Any]:
+        return {"teacher": self.teacher, "space": self.space, "expert_knowledge": self.expert_knowledge,
+                "hyperparameters": dict(self.hyperparameters), "seed": self.seed,
+                "scale_reward": self.scale_reward, "rugged_seed": self.rugged_seed}
+
+    @classmethod
+    def from_wire(cls, value: Any, path: str = "create") -> "CreateSpec":
+        f = _fields(_map(value, path), path,
+                    {"teacher": _name, "space": _space},
+                    {"expert_knowledge": _name, "hyperparameters": _hyperparameters, "seed": _int(0, 2**32 - 1),
+                     "scale_reward": _bool, "rugged_seed": _int(0, 2**32 - 1)})
+        return cls(teacher=f["teacher"], space=f["space"],
+                   expert_knowledge=f["expert_knowledge"] or "low",
+                   hyperparameters=f["hyperparameters"] or {},
+                   seed=f["seed"] or 0, scale_reward=bool(f["scale_reward"]), rugged_seed=f["rugged_seed"])
+
+
+@dataclass(frozen=True)
+class ControlRequest:
+    op: str
+    create: CreateSpec | None = None
+    exist_ok: bool = False
+
+    def encode(self) -> bytes:
+        msg: dict[str, Any] = {"v": PROTOCOL_VERSION, "op": self.op}
+        if self.create is not None:
+            msg["create"] = self.create.to_wire()
+            msg["exist_ok"] = self.exist_ok
+        return pack(msg)
+
+    @classmethod
+    def decode(cls, data: bytes) -> "ControlRequest":
+        obj = unpack(data)
+        op = obj.get("op")
+        if op not in CONTROL_OPS:
+            raise BadRequest(f"control.op must be one of {list(CONTROL_OPS)}, got {op!r}")
+        if op == "create":
+            f = _fields(obj, "control", {"op": _text, "create": CreateSpec.from_wire}, {"exist_ok": _bool})
+            return cls(op, f["create"], bool(f["exist_ok"]))
+        _fields(obj, "control", {"op": _text})
+        return cls(op)
+
+
+@dataclass(frozen=True)
+class SampleRequest:
+    client: str
+    seq: int
+    n: int = 1
+
+    def encode(self) -> bytes:
+        return pack({"v": PROTOCOL_VERSION, "client": self.client, "seq": self.seq, "n": self.n})
+
+    @classmethod
+    def decode(cls, data: bytes) -> "SampleRequest":
+        f = _fields(unpack(data), "sample", {"client": _name, "seq": _int(), "n": _int(1, MAX_BATCH)})
+        return cls(f["client"], f["seq"], f["n"])
+
+
+@dataclass(frozen=True)
+class WireTask:
+    task_id: int
+    params: list[float]
+
+
+def _wire_task(value: Any, path: str) -> WireTask:
+    f = _fields(_map(value, path), path, {"task_id": _int(), "params": _list(_float, 1, MAX_DIMS)})
+    return WireTask(f["task_id"], f["params"])
+
+
+@dataclass(frozen=True)
+class SampleReply:
+    tasks: list[WireTask]
+
+    def encode(self) -> bytes:
+        return pack({"v": PROTOCOL_VERSION,
+                     "tasks": [{"task_id": t.task_id, "params": t.params} for t in self.tasks]})
+
+    @classmethod
+    def decode(cls, data: bytes) -> "SampleReply":
+        f = _fields(unpack(data), "sample_reply", {"tasks": _list(_wire_task, 1, MAX_BATCH)})
+        return cls(f["tasks"])
+
+
+@dataclass(frozen=True)
+class EpisodeReport:
+    task_id: int
+    episodic_return: float
+    success: bool | None = None
+    length: int | None = None
+
+    def to_wire(self) -> dict[str, Any]:
+        return {"task_id": self.task_id, "return": self.episodic_return, "success": self.success,
+                "length": self.length}
+
+
+def _episode_report(value: Any, path: str) -> EpisodeReport:
+    f = _fields(_map(value, path), path, {"task_id": _int(), "return": _float},
+                {"success": _optional(_bool), "length": _optional(_int(0, 2**31 - 1))})
+    return EpisodeReport(f["task_id"], f["return"], f["success"], f["length"])
+
+
+@dataclass(frozen=True)
+class ReportRequest:
+    client: str
+    seq: int
+    reports: list[EpisodeReport]
+
+    def encode(self) -> bytes:
+        return pack({"v": PROTOCOL_VERSION, "client": self.client, "seq": self.seq,
+                     "reports": [r.to_wire() for r in self.reports]})
+
+    @classmethod
+    def decode(cls, data: bytes) -> "ReportRequest":
+        f = _fields(unpack(data), "report",
+                    {"client": _name, "seq": _int(), "reports": _list(_episode_report, 1, MAX_BATCH)})
+        ids = [r.task_id for r in f["reports"]]
+        if len(set(ids)) != len(ids):
+            raise BadRequest("report: a batch names the same task_id twice")
+        return cls(f["client"], f["seq"], f["reports"])
+
+
+@dataclass(frozen=True)
+class ReportReply:
+    acked: int
+    applied: int
+    duplicate: bool
+
+    def encode(self) -> bytes:
+        return pack({"v": PROTOCOL_VERSION, "acked": self.acked, "applied": self.applied,
+                     "duplicate": self.duplicate})
+
+    @classmethod
+    def decode(cls, data: bytes) -> "ReportReply":
+        f = _fields(unpack(data), "report_reply", {"acked": _int(), "applied": _int(0, MAX_BATCH),
+                                                   "duplicate": _bool})
+        return cls(f["acked"], f["applied"], f["duplicate"])
+
+
+@dataclass(frozen=True)
+class StepRecord:
+    task_id: int
+    reward: float
+    done: bool
+    obs: list[float] | None = None
+
+    def to_wire(self) -> dict[str, Any]:
+        return {"task_id": self.task_id, "reward": self.reward, "done": self.done, "obs": self.obs}
+
+
+def _step_record(value: Any, path: str) -> StepRecord:
+    f = _fields(_map(value, path), path, {"task_id": _int(), "reward": _float, "done": _bool},
+                {"obs": _optional(_list(_float, 0, 1024))})
+    return StepRecord(f["task_id"], f["reward"], f["done"], f["obs"])
+
+
+@dataclass(frozen=True)
+class StepBatch:
+    """Per-step records, published (not acknowledged) on a curriculum's ``step`` key."""
+
+    client: str
+    seq: int
+    records: list[StepRecord]
+
+    def encode(self) -> bytes:
+        return pack({"v": PROTOCOL_VERSION, "client": self.client, "seq": self.seq,
+                     "records": [r.to_wire() for r in self.records]})
+
+    @classmethod
+    def decode(cls, data: bytes) -> "StepBatch":
+        f = _fields(unpack(data), "step", {"client": _name, "seq": _int(),
+                                           "records": _list(_step_record, 1, MAX_BATCH)})
+        return cls(f["client"], f["seq"], f["records"])
+
+
+@dataclass(frozen=True)
+class ErrorReply:
+    code: ErrorCode
+    message: str
+
+    def encode(self) -> bytes:
+        return pack({"v": PROTOCOL_VERSION, "code": self.code.value, "message": self.message[:MAX_MESSAGE_CHARS]})
+
+    @classmethod
+    def decode(cls, data: bytes) -> "ErrorReply":
+        f = _fields(unpack(data), "error", {"code": _text, "message": _text})
+        try:
+            code = ErrorCode(f["code"])
+        except ValueError:
+            raise BadRequest(f"error.code {f['code']!r} is not a protocol v1 error code") from None
+        return cls(code, f["message"])
+
+
+def encode_reply(body: Mapping[str, Any]) -> bytes:
+    """A success reply for control and info requests: a free-form map with the version added."""
+    return pack({"v": PROTOCOL_VERSION, **body})
+
+
+def decode_reply(data: bytes, what: str, required: Sequence[str]) -> dict[str, Any]:
+    """A control/info reply: check the version and that ``required`` fields are present."""
+    obj = unpack(data)
+    missing = [k for k in required if k not in obj]
+    if missing:
+        raise BadRequest(f"{what} reply is missing field(s) {missing}")
+    return obj
+
+
+def decode_info_request(data: bytes) -> None:
+    """The daemon info request carries only the version (an empty payload is accepted too)."""
+    if data:
+        _fields(unpack(data), "info", {})
+
+
+def encode_info_request() -> bytes:
+    return pack({"v": PROTOCOL_VERSION})

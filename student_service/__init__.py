@@ -1,0 +1,1 @@
+"""Students: DRL learners (SAC, PPO), the synthetic competence student, and training loops."""

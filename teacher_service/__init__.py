@@ -1,0 +1,1 @@
+"""Teacher algorithms (pure), task spaces, expert knowledge, curricula and the teacher daemon."""

@@ -1,0 +1,141 @@
+"""``tma teacher ...``: serve the daemon, list teachers."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import signal
+import sys
+from typing import Any, Sequence
+
+from protocol.messages import CreateSpec
+from protocol.session import DEFAULT_ENDPOINT, SessionOptions
+
+from .knowledge import KnowledgeLevel
+from .spaces import BUILTIN_SPACES
+from .teachers.registry import TEACHERS
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    teacher = sub.add_parser("teacher", help="the teacher daemon and the teacher registry")
+    tsub = teacher.add_subparsers(dest="teacher_cmd", required=True)
+
+    ls = tsub.add_parser("list", help="every registered teacher with its hyperparameters and levels")
+    ls.add_argument("--json", action="store_true", help="machine-readable output")
+    ls.set_defaults(func=cmd_list)
+
+    spaces = tsub.add_parser("spaces", help="the built-in task spaces")
+    spaces.set_defaults(func=cmd_spaces)
+
+    serve = tsub.add_parser("serve", help="run a teacher daemon hosting many curricula")
+    serve.add_argument("--listen", action="append", default=None,
+                       help=f"zenoh endpoint to listen on (repeatable; default {DEFAULT_ENDPOINT})")
+    serve.add_argument("--connect", action="append", default=[], help="zenoh endpoint to connect to (repeatable)")
+    serve.add_argument("--mode", choices=("peer", "client", "router"), default="peer")
+    serve.add_argument("--namespace", default=None, help="zenoh namespace prefixing every key")
+    serve.add_argument("--state-dir", default="tma-state", help="where logs and snapshots live (default ./tma-state)")
+    serve.add_argument("--ephemeral", action="store_true", help="keep no state on disk (nothing survives a restart)")
+    serve.add_argument("--fsync", choices=("never", "always"), default="never",
+                       help="'never': acknowledged = written to the OS (survives process death); "
+                            "'always': fsync before acknowledging (survives machine crashes)")
+    serve.add_argument("--daemon-id", default=None)
+    serve.add_argument("--snapshot-every", type=int, default=20_000, help="events between snapshots")
+    serve.add_argument("--monitor-interval", type=float, default=5.0, help="seconds between monitor messages")
+    serve.add_argument("--curriculum", default=None, help="create this curriculum at start (if absent)")
+    serve.add_argument("--teacher", default="random", help="teacher of --curriculum")
+    serve.add_argument("--space", default="stump_tracks", help="task space of --curriculum (built-in name or JSON)")
+    serve.add_argument("--ek", default="low", choices=[lvl.value for lvl in KnowledgeLevel])
+    serve.add_argument("--seed", type=int, default=0)
+    serve.add_argument("--hp", action="append", default=[], metavar="NAME=VALUE", help="hyperparameter (repeatable)")
+    serve.add_argument("--scale-reward", action="store_true")
+    serve.add_argument("--rugged-seed", type=int, default=None)
+    serve.add_argument("--log-level", default="INFO")
+    serve.set_defaults(func=cmd_serve)
+
+
+def _parse_value(text: str) -> Any:
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError:
+        return text
+
+
+def cmd_list(args: argparse.Namespace) -> int:
+    rows = []
+    for name in sorted(TEACHERS):
+        cls = TEACHERS[name]
+        rows.append({"name": name, "summary": cls.summary,
+                     "levels": sorted(level.value for level in cls.levels),
+                     "hyperparameters": [h.describe() for h in cls.hyperparameters]})
+    if args.json:
+        print(json.dumps(rows, indent=2))
+        return 0
+    for row in rows:
+        print(f"{row['name']}: {row['summary']}")
+        print(f"  expert knowledge: {', '.join(row['levels'])}")
+        if not row["hyperparameters"]:
+            print("  hyperparameters: none")
+        for h in row["hyperparameters"]:
+            rng = f"[{h['low'] if h['low'] is not None else '-inf'}, {h['high'] if h['high'] is not None else 'inf'}]"
+            print(f"  {h['name']:<10} {h['type']:<6} default {h['default']!s:<8} range {rng:<16} {h['doc']}")
+    return 0
+
+
+def cmd_spaces(args: argparse.Namespace) -> int:
+    for name, space in sorted(BUILTIN_SPACES.items()):
+        dims = ", ".join(f"{n} [{lo:g}, {hi:g}]" for n, lo, hi in zip(space.names, space.low, space.high))
+        print(f"{name}: {dims}; easy point {list(space.easy or [])}; reward range {list(space.reward_range or [])}")
+    return 0
+
+
+def cmd_serve(args: argparse.Namespace) -> int:
+    from .curriculum import Curriculum, CurriculumConfigError
+    from .daemon import TeacherDaemon
+
+    logging.basicConfig(level=args.log_level.upper(), format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+    initial = None
+    if args.curriculum:
+        space = args.space
+        if space.strip().startswith("{"):
+            space = json.loads(space)
+        hps = {}
+        for item in args.hp:
+            if "=" not in item:
+                print(f"tma teacher serve: --hp expects NAME=VALUE, got {item!r}", file=sys.stderr)
+                return 2
+            key, value = item.split("=", 1)
+            hps[key] = _parse_value(value)
+        initial = CreateSpec(teacher=args.teacher, space=space, expert_knowledge=args.ek, hyperparameters=hps,
+                             seed=args.seed, scale_reward=args.scale_reward, rugged_seed=args.rugged_seed)
+        try:
+            Curriculum(args.curriculum, initial)  # validate before binding any port
+        except (CurriculumConfigError, ValueError) as exc:
+            print(f"tma teacher serve: {exc}", file=sys.stderr)
+            return 2
+    try:
+        options = SessionOptions(listen=args.listen or [DEFAULT_ENDPOINT], connect=args.connect, mode=args.mode,
+                                 namespace=args.namespace)
+        daemon = TeacherDaemon(options, None if args.ephemeral else args.state_dir, daemon_id=args.daemon_id,
+                               fsync=args.fsync, snapshot_every=args.snapshot_every,
+                               monitor_interval_s=args.monitor_interval)
+    except ValueError as exc:
+        print(f"tma teacher serve: {exc}", file=sys.stderr)
+        return 2
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(sig, lambda *_: daemon.request_stop())
+    try:
+        daemon.start()
+    except Exception as exc:
+        print(f"tma teacher serve: cannot start: {exc}", file=sys.stderr)
+        daemon.stop()
+        return 1
+    try:
+        if initial is not None:
+            daemon.ensure_curriculum(args.curriculum, initial)
+        print(f"teacher daemon {daemon.daemon_id} ready", flush=True)
+        while not daemon.wait(0.5):
+            pass
+    finally:
+        daemon.stop()
+    return 0

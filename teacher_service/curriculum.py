@@ -1,0 +1,244 @@
+"""A curriculum: one teacher bound to a task space, with task ids and exactly-once accounting.
+
+Pure logic, no I/O: the daemon logs and persists what this object does, and ``LocalTeacher`` uses
+it in-process.  It owns:
+
+* the teacher, built from a :class:`protocol.messages.CreateSpec` (validated: unknown teacher,
+  bad hyperparameters, bad space or expert-knowledge level raise :class:`CurriculumConfigError`);
+* reward scaling and the rugged transform between the teacher's task and the env's parameters;
+* task ids: every sampled task gets the next id and waits in ``pending`` until its report comes;
+* idempotency: a repeated sample request (same client and seq as that client's last one) returns
+  the same tasks; a repeated report batch (a (client, seq) already applied) is acknowledged again
+  without being applied twice.
+
+Every state change goes through :meth:`apply`, with an event (a plain dict) that the daemon writes
+to its log first; replaying the same events on a fresh curriculum rebuilds the same state.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass, field
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from protocol.messages import CreateSpec, EpisodeReport
+
+from .knowledge import ExpertKnowledge, KnowledgeLevel
+from .rugged import RuggedTransform
+from .spaces import TaskSpace, TaskSpaceError, resolve_space
+from .state import state_digest
+from .teachers.base import HyperparameterError
+from .teachers.registry import UnknownTeacherError, UnsupportedLevelError, get_teacher_class, make_teacher
+
+RECENT_WINDOW = 100
+
+
+class CurriculumConfigError(ValueError):
+    """The curriculum cannot be built as asked; ``unknown_teacher`` tells which kind."""
+
+    def __init__(self, message: str, unknown_teacher: bool = False):
+        super().__init__(message)
+        self.unknown_teacher = unknown_teacher
+
+
+class UnknownTaskError(KeyError):
+    def __str__(self) -> str:
+        return str(self.args[0])
+
+
+@dataclass
+class _ClientRecord:
+    last_sample_seq: int = -1
+    last_sample: list[tuple[int, list[float]]] = field(default_factory=list)
+    acked_below: int = 0  # every report seq < acked_below was applied
+    acked_sparse: set[int] = field(default_factory=set)  # applied seqs >= acked_below
+
+    def report_applied(self, seq: int) -> bool:
+        return seq < self.acked_below or seq in self.acked_sparse
+
+    def mark_applied(self, seq: int) -> None:
+        self.acked_sparse.add(seq)
+        while self.acked_below in self.acked_sparse:
+            self.acked_sparse.discard(self.acked_below)
+            self.acked_below += 1
+
+
+def build_teacher_parts(spec: CreateSpec):
+    """Resolve a spec into (space, knowledge, teacher); raises CurriculumConfigError."""
+    try:
+        space = resolve_space(spec.space)
+        knowledge = ExpertKnowledge.build(space, spec.expert_knowledge,
+                                          np.random.default_rng([spec.seed, 1]), spec.scale_reward)
+        teacher = make_teacher(spec.teacher, space, knowledge, spec.seed, spec.hyperparameters)
+    except UnknownTeacherError as exc:
+        raise CurriculumConfigError(str(exc), unknown_teacher=True) from None
+    except (TaskSpaceError, HyperparameterError, UnsupportedLevelError, ValueError) as exc:
+        raise CurriculumConfigError(str(exc)) from None
+    return space, knowledge, teacher
+
+
+class Curriculum:
+    def __init__(self, name: str, spec: CreateSpec):
+        self.name = name
+        self.spec = spec
+        self.space, self.knowledge, self.teacher = build_teacher_parts(spec)
+        self.rugged = RuggedTransform(self.space, spec.rugged_seed) if spec.rugged_seed is not None else None
+        self.next_task_id = 0
+        self.pending: dict[int, tuple[np.ndarray, list[float]]] = {}  # id -> (teacher task, env params)
+        self.clients: dict[str, _ClientRecord] = {}
+        self.events_applied = 0
+        self.episodes = 0
+        self.samples = 0
+        self.steps = 0
+        self.step_records = 0
+        self.successes = 0
+        self.recent_returns: deque[float] = deque(maxlen=RECENT_WINDOW)
+
+    # ------------------------------------------------------------------------------ requests
+
+    def cached_sample(self, client: str, seq: int) -> list[tuple[int, list[float]]] | None:
+        """The tasks already returned for this (client, seq), if it was that client's last sample."""
+        record = self.clients.get(client)
+        if record is not None and record.last_sample_seq == seq:
+            return record.last_sample
+        return None
+
+    def report_is_duplicate(self, client: str, seq: int) -> bool:
+        record = self.clients.get(client)
+        return record is not None and record.report_applied(seq)
+
+    def check_report(self, reports: Sequence[EpisodeReport]) -> None:
+        """Raise UnknownTaskError unless every report names a pending task (nothing is changed)."""
+        for report in reports:
+            if report.task_id not in self.pending:
+                if report.task_id < self.next_task_id:
+                    raise UnknownTaskError(f"task {report.task_id} of curriculum {self.name!r} was already reported")
+                raise UnknownTaskError(f"task {report.task_id} was never sampled from curriculum {self.name!r}")
+
+    def apply(self, event: Mapping[str, Any]) -> Any:
+        """Apply one logged event; returns the sampled tasks for a sample event."""
+        kind = event["op"]
+        self.events_applied += 1
+        if kind == "sample":
+            return self._sample(event["client"], event["seq"], event["n"])
+        if kind == "report":
+            self._report(event["client"], event["seq"], event["reports"])
+            return None
+        if kind == "steps":
+            self.step_records += len(event["records"])
+            if self.teacher.needs_steps:
+                self.teacher.step_update(event["records"])
+            return None
+        raise ValueError(f"unknown event op {kind!r}")
+
+    def _sample(self, client: str, seq: int, n: int) -> list[tuple[int, list[float]]]:
+        tasks = []
+        for _ in range(n):
+            teacher_task = np.asarray(self.teacher.sample_task(), dtype=np.float64)
+            env_params = self.rugged(teacher_task) if self.rugged is not None else teacher_task
+            task_id = self.next_task_id
+            self.next_task_id += 1
+            params = [float(v) for v in env_params]
+            self.pending[task_id] = (teacher_task, params)
+            tasks.append((task_id, params))
+        record = self.clients.setdefault(client, _ClientRecord())
+        record.last_sample_seq = seq
+        record.last_sample = tasks
+        self.samples += n
+        return tasks
+
+    def _report(self, client: str, seq: int, reports: Sequence[Mapping[str, Any]]) -> None:
+        scale = self.knowledge.reward_scale
+        threshold = self.knowledge.success_threshold
+        for r in reports:
+            teacher_task, _ = self.pending.pop(r["task_id"])
+            raw = float(r["return"])
+            success = r["success"] if r["success"] is not None else raw > threshold
+            self.teacher.episodic_update(teacher_task, scale(raw), bool(success))
+            self.episodes += 1
+            self.successes += int(success)
+            self.steps += r["length"] or 0
+            self.recent_returns.append(raw)
+        self.clients.setdefault(client, _ClientRecord()).mark_applied(seq)
+
+    # ------------------------------------------------------------------------------ views
+
+    def non_exploratory_samples(self, n: int) -> list[list[float]]:
+        """Monitoring samples (env parameters) drawn without touching the teacher's state.
+
+        The RNG is derived from the seed and the event count, so monitoring never perturbs the
+        curriculum's state and is itself reproducible.
+        """
+        rng = np.random.default_rng([self.spec.seed, 2, self.events_applied])
+        out = []
+        for _ in range(n):
+            task = np.asarray(self.teacher.non_exploratory_sample(rng), dtype=np.float64)
+            out.append([float(v) for v in (self.rugged(task) if self.rugged is not None else task)])
+        return out
+
+    def stats(self) -> dict[str, Any]:
+        recent = list(self.recent_returns)
+        return {
+            "episodes": self.episodes,
+            "samples": self.samples,
+            "pending": len(self.pending),
+            "successes": self.successes,
+            "steps": self.steps,
+            "step_records": self.step_records,
+            "clients": len(self.clients),
+            "events": self.events_applied,
+            "recent_mean_return": float(np.mean(recent)) if recent else None,
+            "recent_success_rate": float(np.mean([r > self.knowledge.success_threshold for r in recent]))
+            if recent else None,
+        }
+
+    def describe(self) -> dict[str, Any]:
+        cls = get_teacher_class(self.spec.teacher)
+        return {
+            "name": self.name,
+            "config": self.spec.to_wire(),
+            "space": self.space.to_spec(),
+            "teacher": {"name": cls.name, "hyperparameters": dict(self.teacher.hp), "needs_steps": cls.needs_steps,
+                        "state": self.teacher.describe()},
+            "expert_knowledge": {
+                "level": self.knowledge.level.value,
+                "initial_mean": [float(v) for v in self.knowledge.initial.mean],
+                "initial_std": [float(v) for v in self.knowledge.initial.std],
+                "reward_mastery_range": self.knowledge.has_reward_mastery_range,
+                "reward_scaled": self.knowledge.reward_scale.enabled,
+            },
+            "stats": self.stats(),
+        }
+
+    # ------------------------------------------------------------------------------ state
+
+    def state_dict(self) -> dict[str, Any]:
+        return {
+            "teacher": self.teacher.state_dict(),
+            "next_task_id": self.next_task_id,
+            "pending": [[tid, task, params] for tid, (task, params) in self.pending.items()],
+            "clients": {c: [r.last_sample_seq, [[tid, p] for tid, p in r.last_sample], r.acked_below,
+                            sorted(r.acked_sparse)] for c, r in self.clients.items()},
+            "counters": [self.events_applied, self.episodes, self.samples, self.steps, self.step_records,
+                         self.successes],
+            "recent_returns": list(self.recent_returns),
+        }
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        self.teacher.load_state_dict(state["teacher"])
+        self.next_task_id = int(state["next_task_id"])
+        self.pending = {int(tid): (np.asarray(task, dtype=np.float64), list(params))
+                        for tid, task, params in state["pending"]}
+        self.clients = {}
+        for c, (last_seq, last, below, sparse) in state["clients"].items():
+            self.clients[c] = _ClientRecord(int(last_seq), [(int(t), list(p)) for t, p in last], int(below),
+                                            set(int(s) for s in sparse))
+        (self.events_applied, self.episodes, self.samples, self.steps, self.step_records,
+         self.successes) = (int(v) for v in state["counters"])
+        self.recent_returns = deque((float(v) for v in state["recent_returns"]), maxlen=RECENT_WINDOW)
+
+    def digest(self) -> str:
+        """A hash of the complete state: equal digests mean the same future."""
+        return state_digest(self.state_dict())

@@ -1,0 +1,350 @@
+"""The teacher daemon: many named curricula behind protocol v1 on a zenoh session.
+
+This is the only place where teacher algorithms meet the bus.  Per request the daemon decodes and
+validates the message, checks it against the curriculum (nothing changes on a bad request), writes
+the event to the curriculum's append-only log, applies it, and only then replies.  On start it
+restores every curriculum of its state directory from the latest snapshot plus the log after it.
+
+Concurrency: zenoh may call handlers from several threads; one lock serialises every state change,
+so events are applied in exactly the order they are logged.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import threading
+import time
+import uuid
+from pathlib import Path
+from typing import Any, Callable
+
+import zenoh
+
+from protocol.errors import (BadRequest, CurriculumExists, ErrorCode, InternalError, InvalidConfig, TeacherError,
+                             UnknownCurriculum, UnknownTask, UnknownTeacher)
+from protocol.keys import Keys, check_name
+from protocol.messages import (ControlRequest, CreateSpec, ErrorReply, ReportReply, ReportRequest, SampleReply,
+                               SampleRequest, StepBatch, WireTask, decode_info_request, encode_reply)
+from protocol.session import SessionOptions, open_session
+
+from .curriculum import Curriculum, CurriculumConfigError, UnknownTaskError
+from .store import CurriculumStore, DaemonStore
+from .teachers.registry import TEACHERS
+
+log = logging.getLogger("tma.teacher.daemon")
+
+
+class _Hosted:
+    """A curriculum with its store (None when the daemon runs without a state directory)."""
+
+    def __init__(self, curriculum: Curriculum, store: CurriculumStore | None):
+        self.curriculum = curriculum
+        self.store = store
+        self.events_since_snapshot = 0
+        self.faulted: str | None = None
+
+    def record(self, event: dict[str, Any]) -> Any:
+        if self.store is not None:
+            self.store.append(event)
+        self.events_since_snapshot += 1
+        try:
+            return self.curriculum.apply(event)
+        except Exception as exc:  # a teacher bug: state may be half-updated, so stop serving it
+            self.faulted = f"{type(exc).__name__}: {exc}"
+            log.exception("curriculum %s faulted while applying %s", self.curriculum.name, event.get("op"))
+            raise InternalError(f"curriculum {self.curriculum.name!r} faulted: {self.faulted}") from None
+
+    def snapshot(self) -> None:
+        if self.store is not None and self.events_since_snapshot:
+            self.store.snapshot(self.curriculum.state_dict())
+        self.events_since_snapshot = 0
+
+
+class TeacherDaemon:
+    def __init__(
+        self,
+        session: SessionOptions,
+        state_dir: str | Path | None,
+        daemon_id: str | None = None,
+        root: str = "tma",
+        fsync: str = "never",
+        snapshot_every: int = 20_000,
+        snapshot_interval_s: float = 60.0,
+        monitor_interval_s: float = 5.0,
+        monitor_samples: int = 10,
+    ):
+        self.options = session
+        self.keys = Keys(root)
+        self.daemon_id = check_name(daemon_id or f"teacher-{uuid.uuid4().hex[:8]}", "daemon id")
+        self.store = DaemonStore(Path(state_dir), fsync) if state_dir is not None else None
+        self.snapshot_every = snapshot_every
+        self.snapshot_interval_s = snapshot_interval_s
+        self.monitor_interval_s = monitor_interval_s
+        self.monitor_samples = monitor_samples
+        self.curricula: dict[str, _Hosted] = {}
+        self.faulted_on_restore: dict[str, str] = {}
+        self.bad_step_batches = 0
+        self._lock = threading.RLock()
+        self._stop = threading.Event()
+        self._session: zenoh.Session | None = None
+        self._declared: list[Any] = []
+        self._publishers: dict[str, Any] = {}
+        self._background: threading.Thread | None = None
+        self.started_at = time.time()
+
+    # ------------------------------------------------------------------------------ lifecycle
+
+    def start(self) -> "TeacherDaemon":
+        self._restore()
+        self._session = open_session(self.options)
+        s, k = self._session, self.keys
+        self._declared = [
+            s.declare_queryable(k.teacher_any("control"), self._guard(self._on_control)),
+            s.declare_queryable(k.teacher_any("sample"), self._guard(self._on_sample)),
+            s.declare_queryable(k.teacher_any("report"), self._guard(self._on_report)),
+            s.declare_queryable(k.daemon_info(self.daemon_id), self._guard(self._on_info)),
+            s.declare_subscriber(k.teacher_any("step"), self._on_steps),
+        ]
+        # Declared last: once a client sees the token, every queryable above is in place.
+        self._declared.append(s.liveliness().declare_token(k.alive_teacher(self.daemon_id)))
+        self._background = threading.Thread(target=self._background_loop, name="tma-monitor", daemon=True)
+        self._background.start()
+        log.info("daemon %s serving %d curricula (listen=%s, namespace=%s, state=%s)", self.daemon_id,
+                 len(self.curricula), list(self.options.listen), self.options.namespace,
+                 self.store.root if self.store else "in memory")
+        return self
+
+    def stop(self) -> None:
+        """Undeclare everything, snapshot every curriculum and close the session (idempotent)."""
+        self._stop.set()
+        if self._background is not None:
+            self._background.join(timeout=5)
+            self._background = None
+        for declared in [*self._publishers.values(), *reversed(self._declared)]:
+            try:
+                declared.undeclare()
+            except Exception:  # already gone with the session
+                pass
+        self._declared = []
+        self._publishers = {}
+        with self._lock:
+            for hosted in self.curricula.values():
+                if hosted.faulted is None:
+                    hosted.snapshot()
+                if hosted.store is not None:
+                    hosted.store.close()
+        if self._session is not None:
+            self._session.close()
+            self._session = None
+        log.info("daemon %s stopped", self.daemon_id)
+
+    def __enter__(self) -> "TeacherDaemon":
+        return self.start()
+
+    def __exit__(self, *exc: Any) -> None:
+        self.stop()
+
+    def wait(self, timeout: float | None = None) -> bool:
+        return self._stop.wait(timeout)
+
+    def request_stop(self) -> None:
+        self._stop.set()
+
+    def _restore(self) -> None:
+        if self.store is None:
+            return
+        for name in self.store.existing():
+            store = self.store.curriculum(name)
+            try:
+                curriculum = Curriculum(name, CreateSpec.from_wire(store.read_config()))
+                state, events = store.load()
+                if state is not None:
+                    curriculum.load_state_dict(state)
+                for event in events:
+                    curriculum.apply(event)
+            except Exception as exc:  # never refuse to start because one curriculum is damaged
+                store.close()
+                self.faulted_on_restore[name] = f"{type(exc).__name__}: {exc}"
+                log.exception("could not restore curriculum %s; it is not served", name)
+                continue
+            self.curricula[name] = _Hosted(curriculum, store)
+            log.info("restored curriculum %s: %d events replayed, %d episodes", name, len(events),
+                     curriculum.episodes)
+
+    # ------------------------------------------------------------------------------ handlers
+
+    def _guard(self, handler: Callable[[zenoh.Query], bytes]) -> Callable[[zenoh.Query], None]:
+        def callback(query: zenoh.Query) -> None:
+            try:
+                payload = query.payload.to_bytes() if query.payload is not None else b""
+                query.reply(query.key_expr, handler(query, payload))
+            except TeacherError as exc:
+                query.reply_err(ErrorReply(exc.code, exc.message).encode())
+            except Exception as exc:
+                log.exception("internal error on %s", query.key_expr)
+                query.reply_err(ErrorReply(ErrorCode.INTERNAL, f"{type(exc).__name__}: {exc}").encode())
+        return callback
+
+    def _hosted(self, key: zenoh.KeyExpr) -> _Hosted:
+        name = self.keys.curriculum_of(str(key))
+        hosted = self.curricula.get(name)
+        if hosted is None:
+            if name in self.faulted_on_restore:
+                raise InternalError(f"curriculum {name!r} could not be restored: {self.faulted_on_restore[name]}")
+            raise UnknownCurriculum(f"no curriculum named {name!r} on daemon {self.daemon_id}")
+        if hosted.faulted is not None:
+            raise InternalError(f"curriculum {name!r} is faulted: {hosted.faulted}")
+        return hosted
+
+    def _on_sample(self, query: zenoh.Query, payload: bytes) -> bytes:
+        request = SampleRequest.decode(payload)
+        with self._lock:
+            hosted = self._hosted(query.key_expr)
+            tasks = hosted.curriculum.cached_sample(request.client, request.seq)
+            if tasks is None:
+                tasks = hosted.record({"op": "sample", "client": request.client, "seq": request.seq, "n": request.n})
+                self._maybe_snapshot(hosted)
+        return SampleReply([WireTask(tid, params) for tid, params in tasks]).encode()
+
+    def _on_report(self, query: zenoh.Query, payload: bytes) -> bytes:
+        request = ReportRequest.decode(payload)
+        with self._lock:
+            hosted = self._hosted(query.key_expr)
+            curriculum = hosted.curriculum
+            if curriculum.report_is_duplicate(request.client, request.seq):
+                return ReportReply(request.seq, 0, True).encode()
+            try:
+                curriculum.check_report(request.reports)
+            except UnknownTaskError as exc:
+                raise UnknownTask(str(exc)) from None
+            hosted.record({"op": "report", "client": request.client, "seq": request.seq,
+                           "reports": [r.to_wire() for r in request.reports]})
+            self._maybe_snapshot(hosted)
+        return ReportReply(request.seq, len(request.reports), False).encode()
+
+    def _on_control(self, query: zenoh.Query, payload: bytes) -> bytes:
+        request = ControlRequest.decode(payload)
+        name = self.keys.curriculum_of(str(query.key_expr))
+        try:
+            check_name(name, "curriculum name")
+        except ValueError as exc:
+            raise BadRequest(str(exc)) from None
+        with self._lock:
+            if request.op == "create":
+                return self._create(name, request.create, request.exist_ok)
+            hosted = self._hosted(query.key_expr)
+            if request.op == "describe":
+                return encode_reply(hosted.curriculum.describe())
+            if request.op == "stats":
+                return encode_reply({"stats": hosted.curriculum.stats()})
+            if request.op == "snapshot":
+                hosted.snapshot()
+                return encode_reply({"digest": hosted.curriculum.digest(),
+                                     "events": hosted.curriculum.events_applied})
+            if request.op == "delete":
+                del self.curricula[name]
+                if hosted.store is not None:
+                    hosted.snapshot()
+                    hosted.store.close()
+                    self.store.retire(name)
+                self._publishers.pop(name, None)
+                return encode_reply({"deleted": True})
+        raise BadRequest(f"unsupported control op {request.op!r}")  # unreachable: decode checks ops
+
+    def _create(self, name: str, spec: CreateSpec, exist_ok: bool) -> bytes:
+        try:
+            curriculum = Curriculum(name, spec)
+        except CurriculumConfigError as exc:
+            raise (UnknownTeacher if exc.unknown_teacher else InvalidConfig)(str(exc)) from None
+        existing = self.curricula.get(name)
+        if existing is not None or name in self.faulted_on_restore:
+            if existing is not None and exist_ok and existing.curriculum.spec == spec:
+                return encode_reply({"created": False, **existing.curriculum.describe()})
+            raise CurriculumExists(f"curriculum {name!r} already exists"
+                                   + ("" if existing is None or existing.curriculum.spec == spec
+                                      else " with a different configuration"))
+        store = None
+        if self.store is not None:
+            store = self.store.curriculum(name)
+            store.create(spec.to_wire())
+        self.curricula[name] = _Hosted(curriculum, store)
+        log.info("created curriculum %s: teacher=%s space=%s ek=%s seed=%d", name, spec.teacher,
+                 curriculum.space.name, spec.expert_knowledge, spec.seed)
+        return encode_reply({"created": True, **curriculum.describe()})
+
+    def ensure_curriculum(self, name: str, spec: CreateSpec) -> bool:
+        """Create ``name`` unless it exists (restored from the state dir); True if created."""
+        check_name(name, "curriculum name")
+        with self._lock:
+            existing = self.curricula.get(name)
+            if existing is not None:
+                if existing.curriculum.spec != spec:
+                    log.warning("curriculum %s exists with another configuration; keeping the existing one", name)
+                return False
+            self._create(name, spec, exist_ok=True)
+            return True
+
+    def _on_info(self, query: zenoh.Query, payload: bytes) -> bytes:
+        decode_info_request(payload)
+        with self._lock:
+            curricula = sorted(self.curricula)
+        return encode_reply({
+            "daemon_id": self.daemon_id, "protocol": 1, "pid": os.getpid(), "started_at": self.started_at,
+            "curricula": curricula, "faulted": sorted(self.faulted_on_restore),
+            "teachers": sorted(TEACHERS), "persistent": self.store is not None,
+        })
+
+    def _on_steps(self, sample: zenoh.Sample) -> None:
+        try:
+            batch = StepBatch.decode(sample.payload.to_bytes())
+            with self._lock:
+                hosted = self._hosted(sample.key_expr)
+                hosted.record({"op": "steps", "client": batch.client, "seq": batch.seq,
+                               "records": [r.to_wire() for r in batch.records]})
+        except TeacherError as exc:
+            self.bad_step_batches += 1
+            log.warning("dropped a step batch on %s: %s", sample.key_expr, exc)
+        except Exception:
+            self.bad_step_batches += 1
+            log.exception("internal error on step batch %s", sample.key_expr)
+
+    # ------------------------------------------------------------------------------ background
+
+    def _maybe_snapshot(self, hosted: _Hosted) -> None:
+        if hosted.events_since_snapshot >= self.snapshot_every:
+            hosted.snapshot()
+
+    def _background_loop(self) -> None:
+        last_snapshot = time.monotonic()
+        while not self._stop.wait(self.monitor_interval_s):
+            try:
+                self._publish_monitor()
+                if time.monotonic() - last_snapshot >= self.snapshot_interval_s:
+                    with self._lock:
+                        for hosted in self.curricula.values():
+                            if hosted.faulted is None:
+                                hosted.snapshot()
+                    last_snapshot = time.monotonic()
+            except Exception:
+                log.exception("monitor/snapshot tick failed")
+
+    def _publish_monitor(self) -> None:
+        session = self._session
+        if session is None:
+            return
+        with self._lock:
+            messages = []
+            for name, hosted in self.curricula.items():
+                if hosted.faulted is not None:
+                    continue
+                c = hosted.curriculum
+                messages.append((name, encode_reply({
+                    "curriculum": name, "time": time.time(), "stats": c.stats(),
+                    "teacher": c.teacher.describe(), "samples": c.non_exploratory_samples(self.monitor_samples),
+                })))
+        for name, payload in messages:
+            publisher = self._publishers.get(name)
+            if publisher is None:
+                publisher = self._publishers[name] = session.declare_publisher(self.keys.teacher(name, "monitor"))
+            publisher.put(payload)

@@ -1,0 +1,134 @@
+"""The teacher interface every curriculum algorithm implements, and hyperparameter specs.
+
+A teacher is a plain object: it never performs I/O and never knows about the bus.  The daemon (or
+an in-process :class:`teacher_service.curriculum.Curriculum`) is what binds it to students.
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from typing import Any, ClassVar, Mapping
+
+import numpy as np
+
+from ..knowledge import ALL_LEVELS, ExpertKnowledge, KnowledgeLevel
+from ..spaces import TaskSpace
+
+
+class HyperparameterError(ValueError):
+    """An unknown, mistyped or out-of-range hyperparameter."""
+
+
+@dataclass(frozen=True)
+class Hyperparameter:
+    """One hyperparameter of a teacher: its type, default, allowed range and meaning."""
+
+    name: str
+    kind: type  # float, int or bool
+    default: Any
+    low: float | None = None
+    high: float | None = None
+    doc: str = ""
+
+    def validate(self, value: Any) -> Any:
+        if self.kind is bool:
+            if not isinstance(value, bool):
+                raise HyperparameterError(f"{self.name} must be a bool, got {value!r}")
+            return value
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise HyperparameterError(f"{self.name} must be a number, got {value!r}")
+        if self.kind is int:
+            if isinstance(value, float) and not value.is_integer():
+                raise HyperparameterError(f"{self.name} must be an integer, got {value!r}")
+            value = int(value)
+        else:
+            value = float(value)
+            if not math.isfinite(value):
+                raise HyperparameterError(f"{self.name} must be finite, got {value!r}")
+        if self.low is not None and value < self.low or self.high is not None and value > self.high:
+            raise HyperparameterError(f"{self.name}={value!r} is outside its range [{self.low}, {self.high}]")
+        return value
+
+    def describe(self) -> dict[str, Any]:
+        return {"name": self.name, "type": self.kind.__name__, "default": self.default,
+                "low": self.low, "high": self.high, "doc": self.doc}
+
+
+class Teacher(ABC):
+    """A curriculum algorithm over a bounded task space.
+
+    Subclasses declare ``name``, ``hyperparameters`` and the expert-knowledge ``levels`` they can run
+    at, and receive validated hyperparameters as keyword arguments.  All randomness comes from
+    ``self.rng``, seeded by the constructor, and is part of ``state_dict()``.
+    """
+
+    name: ClassVar[str]
+    summary: ClassVar[str] = ""
+    hyperparameters: ClassVar[tuple[Hyperparameter, ...]] = ()
+    levels: ClassVar[frozenset[KnowledgeLevel]] = ALL_LEVELS
+    needs_steps: ClassVar[bool] = False
+
+    def __init__(self, space: TaskSpace, knowledge: ExpertKnowledge, seed: int, **hyperparameters: Any):
+        self.space = space
+        self.knowledge = knowledge
+        self.seed = seed
+        self.rng = np.random.default_rng(seed)
+        self.hp = self.validate_hyperparameters(hyperparameters)
+
+    @classmethod
+    def validate_hyperparameters(cls, given: Mapping[str, Any]) -> dict[str, Any]:
+        """Defaults merged with ``given``; unknown names and bad values raise HyperparameterError."""
+        known = {h.name: h for h in cls.hyperparameters}
+        unknown = sorted(set(given) - set(known))
+        if unknown:
+            allowed = ", ".join(known) or "none"
+            raise HyperparameterError(f"unknown hyperparameter(s) for {cls.name}: {unknown}; allowed: {allowed}")
+        values = {h.name: h.default for h in cls.hyperparameters}
+        for key, value in given.items():
+            values[key] = known[key].validate(value)
+        cls.check_hyperparameters(values)
+        return values
+
+    @classmethod
+    def check_hyperparameters(cls, values: dict[str, Any]) -> None:
+        """Cross-field checks; raise HyperparameterError.  Default: none."""
+
+    @abstractmethod
+    def sample_task(self) -> np.ndarray:
+        """The next task to train on (a vector inside the space's bounds)."""
+
+    @abstractmethod
+    def episodic_update(self, task: np.ndarray, episodic_return: float, success: bool) -> None:
+        """Learn from one finished episode on ``task`` (return already reward-scaled if enabled)."""
+
+    def step_update(self, records: list[Any]) -> None:
+        """Per-step records, for teachers that set ``needs_steps``."""
+
+    @abstractmethod
+    def non_exploratory_sample(self, rng: np.random.Generator) -> np.ndarray:
+        """A task from the non-exploratory part of the teacher, for monitoring.
+
+        Uses the given ``rng`` and must not change the teacher's state.
+        """
+
+    def state_dict(self) -> dict[str, Any]:
+        """Everything needed to continue bit-for-bit (RNG included); see teacher_service.state."""
+        return {"rng": self.rng.bit_generator.state, **self._state()}
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        self.rng.bit_generator.state = state["rng"]
+        self._load_state(state)
+
+    @abstractmethod
+    def _state(self) -> dict[str, Any]:
+        """The algorithm's own state, without the RNG."""
+
+    @abstractmethod
+    def _load_state(self, state: Mapping[str, Any]) -> None:
+        """Restore what :meth:`_state` returned."""
+
+    def describe(self) -> dict[str, Any]:
+        """Book-keeping a user wants to see (plots, dashboards).  Plain msgpack-able values."""
+        return {}

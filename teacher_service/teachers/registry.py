@@ -1,0 +1,61 @@
+"""The registry of teachers by name.
+
+``register_teacher`` adds a Teacher subclass; ``make_teacher`` builds one with validated
+hyperparameters after checking that it can run at the requested expert-knowledge level.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Mapping
+
+from ..knowledge import ExpertKnowledge
+from ..spaces import TaskSpace
+from .adr import ADR
+from .alp_gmm import ALPGMM
+from .base import Teacher
+from .covar_gmm import CovarGMM
+from .random_teacher import RandomTeacher
+from .riac import RIAC
+
+TEACHERS: dict[str, type[Teacher]] = {}
+
+
+class UnknownTeacherError(KeyError):
+    def __str__(self) -> str:  # KeyError quotes its message otherwise
+        return str(self.args[0])
+
+
+class UnsupportedLevelError(ValueError):
+    """The teacher cannot run at the requested expert-knowledge level."""
+
+
+def register_teacher(cls: type[Teacher]) -> type[Teacher]:
+    """Register ``cls`` under ``cls.name`` (usable as a class decorator)."""
+    if not getattr(cls, "name", None):
+        raise ValueError(f"{cls.__name__} must define a class attribute 'name'")
+    if cls.name in TEACHERS and TEACHERS[cls.name] is not cls:
+        raise ValueError(f"a different teacher is already registered as {cls.name!r}")
+    TEACHERS[cls.name] = cls
+    return cls
+
+
+def get_teacher_class(name: str) -> type[Teacher]:
+    try:
+        return TEACHERS[name]
+    except KeyError:
+        raise UnknownTeacherError(f"unknown teacher {name!r}; registered: {', '.join(sorted(TEACHERS))}") from None
+
+
+def make_teacher(name: str, space: TaskSpace, knowledge: ExpertKnowledge, seed: int,
+                 hyperparameters: Mapping[str, Any] | None = None) -> Teacher:
+    cls = get_teacher_class(name)
+    if knowledge.level not in cls.levels:
+        levels = ", ".join(sorted(level.value for level in cls.levels))
+        raise UnsupportedLevelError(
+            f"teacher {name!r} cannot run at expert knowledge {knowledge.level.value!r}; it runs at: {levels}"
+        )
+    return cls(space, knowledge, seed, **dict(hyperparameters or {}))
+
+
+for _cls in (RandomTeacher, ADR, RIAC, CovarGMM, ALPGMM):
+    register_teacher(_cls)

@@ -1,0 +1,1 @@
+"""The ``tma`` command line: dispatches to each service's own CLI."""

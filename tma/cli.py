@@ -1,0 +1,30 @@
+"""Entry point of the ``tma`` command; each service adds its own sub-commands."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from typing import Sequence
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="tma", description="TeachMyAgent on a zenoh bus")
+    sub = parser.add_subparsers(dest="command", required=True)
+    from teacher_service import cli as teacher_cli
+    teacher_cli.add_parser(sub)
+    from benchmark import cli as bench_cli
+    bench_cli.add_parser(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
