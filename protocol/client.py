@@ -28,7 +28,7 @@ import zenoh
 
 from .errors import ErrorCode, TeacherError, TeacherUnavailable, UnknownTask, error_for
 from .keys import Keys, check_name
-from .messages import (ControlRequest, CreateSpec, EpisodeReport, ErrorReply, ReportReply, ReportRequest,
+from .messages import (MAX_BATCH, ControlRequest, CreateSpec, EpisodeReport, ErrorReply, ReportReply, ReportRequest,
                        SampleReply, SampleRequest, StepBatch, StepRecord, decode_reply, encode_info_request, unpack)
 from .session import DEFAULT_ENDPOINT, SessionOptions, open_session
 from .task import Task
@@ -36,7 +36,110 @@ from .task import Task
 log = logging.getLogger("tma.client")
 
 
-class TeacherClient:
+class BufferedTeacher:
+    """Sampling, prefetch and report buffering shared by the remote client and in-process teachers.
+
+    Subclasses provide the transport: ``_send_sample(seq, n)`` returning ``[(task_id, params)]``,
+    ``_send_report(seq, reports)``, and ``_space_names()``.  Keeping this logic in one place means a
+    remote and an in-process teacher see exactly the same sequence of events for the same calls.
+    """
+
+    def __init__(self, client_id: str, report_batch_size: int = 1, prefetch: int = 0):
+        self.client_id = check_name(client_id, "client id")
+        if report_batch_size < 1:
+            raise ValueError("report_batch_size must be >= 1")
+        if prefetch < 0:
+            raise ValueError("prefetch must be >= 0")
+        self.report_batch_size = report_batch_size
+        self.prefetch = prefetch
+        self._sample_seq = 0
+        self._report_seq = 0
+        self._buffer: list[EpisodeReport] = []
+        self._outstanding: set[int] = set()
+        self._prefetched: deque[Task] = deque()
+
+    def _send_sample(self, seq: int, n: int) -> list[tuple[int, Sequence[float]]]:
+        raise NotImplementedError
+
+    def _send_report(self, seq: int, reports: list[EpisodeReport]) -> None:
+        raise NotImplementedError
+
+    def _space_names(self) -> tuple[str, ...]:
+        raise NotImplementedError
+
+    def sample_task(self) -> Task:
+        """The next task (from the prefetch queue when ``prefetch`` > 0)."""
+        if self.prefetch:
+            if not self._prefetched:
+                self._prefetched.extend(self._sample(self.prefetch))
+            return self._prefetched.popleft()
+        return self._sample(1)[0]
+
+    def sample_tasks(self, n: int) -> list[Task]:
+        """``n`` tasks in one request."""
+        if n < 1:
+            raise ValueError("n must be >= 1")
+        out: list[Task] = []
+        while self._prefetched and len(out) < n:
+            out.append(self._prefetched.popleft())
+        if len(out) < n:
+            out.extend(self._sample(n - len(out)))
+        return out
+
+    def _sample(self, n: int) -> list[Task]:
+        names = self._space_names()
+        raw = self._send_sample(self._sample_seq, n)
+        self._sample_seq += 1
+        tasks = [Task(task_id, np.asarray(params, dtype=np.float64), names) for task_id, params in raw]
+        self._outstanding.update(t.id for t in tasks)
+        return tasks
+
+    def report_episode(self, task: Task | int, episodic_return: float, success: bool | None = None,
+                       length: int | None = None) -> None:
+        """Buffer one episode's outcome; sent when the buffer holds ``report_batch_size`` reports.
+
+        ``success`` defaults to the daemon's rule (return > 230); ``length`` is the episode's steps.
+        """
+        task_id = task.id if isinstance(task, Task) else int(task)
+        episodic_return = float(episodic_return)
+        if not np.isfinite(episodic_return):
+            raise ValueError(f"episodic_return must be finite, got {episodic_return}")
+        if isinstance(task, Task) and task_id not in self._outstanding:
+            raise UnknownTask(f"task {task_id} is not awaiting a report from this client "
+                              "(already reported, or sampled by another client)")
+        self._outstanding.discard(task_id)
+        self._buffer.append(EpisodeReport(task_id, episodic_return,
+                                          None if success is None else bool(success),
+                                          None if length is None else int(length)))
+        if len(self._buffer) >= self.report_batch_size:
+            self.flush()
+
+    def flush(self) -> None:
+        """Send buffered reports and wait for the acknowledgement (re-sending until it comes).
+
+        A batch the teacher rejects (e.g. UNKNOWN_TASK) is dropped from the buffer and attached to
+        the raised exception as ``exc.reports``; an unavailable daemon keeps it buffered.
+        """
+        while self._buffer:
+            batch = self._buffer[:MAX_BATCH]
+            try:
+                self._send_report(self._report_seq, batch)
+            except TeacherError as exc:
+                if isinstance(exc, TeacherUnavailable):
+                    raise
+                del self._buffer[:len(batch)]
+                self._report_seq += 1
+                exc.reports = batch  # type: ignore[attr-defined]
+                raise
+            del self._buffer[:len(batch)]
+            self._report_seq += 1
+
+    @property
+    def buffered_reports(self) -> int:
+        return len(self._buffer)
+
+
+class TeacherClient(BufferedTeacher):
     """A remote curriculum.  Not thread-safe: use one client per thread or process."""
 
     def __init__(
@@ -54,12 +157,8 @@ class TeacherClient:
         report_batch_size: int = 1,
         prefetch: int = 0,
     ):
+        super().__init__(client_id or f"client-{uuid.uuid4().hex[:12]}", report_batch_size, prefetch)
         self.curriculum = check_name(curriculum, "curriculum name")
-        self.client_id = check_name(client_id or f"client-{uuid.uuid4().hex[:12]}", "client id")
-        if report_batch_size < 1:
-            raise ValueError("report_batch_size must be >= 1")
-        if prefetch < 0:
-            raise ValueError("prefetch must be >= 0")
         connect = [connect] if isinstance(connect, str) else list(connect)
         self._options = session_options or SessionOptions(connect=connect, namespace=namespace)
         self._external_session = session
@@ -67,15 +166,8 @@ class TeacherClient:
         self.keys = Keys(root)
         self.request_timeout = request_timeout
         self.retry_deadline = retry_deadline
-        self.report_batch_size = report_batch_size
-        self.prefetch = prefetch
         self._queriers: dict[str, Any] = {}
-        self._sample_seq = 0
-        self._report_seq = 0
         self._step_seq = 0
-        self._buffer: list[EpisodeReport] = []
-        self._outstanding: set[int] = set()
-        self._prefetched: deque[Task] = deque()
         self._names: tuple[str, ...] | None = None
         self._subscribers: list[Any] = []
         self._step_publisher: Any = None
@@ -163,70 +255,6 @@ class TeacherClient:
 
     # ------------------------------------------------------------------------------ tasks
 
-    def sample_task(self) -> Task:
-        if self.prefetch:
-            if not self._prefetched:
-                self._prefetched.extend(self._sample(self.prefetch))
-            return self._prefetched.popleft()
-        return self._sample(1)[0]
-
-    def sample_tasks(self, n: int) -> list[Task]:
-        if n < 1:
-            raise ValueError("n must be >= 1")
-        out: list[Task] = []
-        while self._prefetched and len(out) < n:
-            out.append(self._prefetched.popleft())
-        if len(out) < n:
-            out.extend(self._sample(n - len(out)))
-        return out
-
-    def _sample(self, n: int) -> list[Task]:
-        names = self._space_names()
-        payload = SampleRequest(self.client_id, self._sample_seq, n).encode()
-        reply = SampleReply.decode(self._request(self.keys.teacher(self.curriculum, "sample"), payload))
-        self._sample_seq += 1
-        tasks = [Task(t.task_id, np.asarray(t.params, dtype=np.float64), names) for t in reply.tasks]
-        self._outstanding.update(t.id for t in tasks)
-        return tasks
-
-    def report_episode(self, task: Task | int, episodic_return: float, success: bool | None = None,
-                       length: int | None = None) -> None:
-        """Buffer one episode's outcome; sent when the buffer holds ``report_batch_size`` reports."""
-        task_id = task.id if isinstance(task, Task) else int(task)
-        episodic_return = float(episodic_return)
-        if not np.isfinite(episodic_return):
-            raise ValueError(f"episodic_return must be finite, got {episodic_return}")
-        if isinstance(task, Task) and task_id not in self._outstanding:
-            raise UnknownTask(f"task {task_id} is not awaiting a report from this client "
-                              "(already reported, or sampled by another client)")
-        self._outstanding.discard(task_id)
-        self._buffer.append(EpisodeReport(task_id, episodic_return,
-                                          None if success is None else bool(success),
-                                          None if length is None else int(length)))
-        if len(self._buffer) >= self.report_batch_size:
-            self.flush()
-
-    def flush(self) -> None:
-        """Send buffered reports and wait for the acknowledgement (re-sending until it comes)."""
-        while self._buffer:
-            batch = self._buffer[:4096]
-            payload = ReportRequest(self.client_id, self._report_seq, batch).encode()
-            try:
-                ReportReply.decode(self._request(self.keys.teacher(self.curriculum, "report"), payload))
-            except TeacherError as exc:
-                if isinstance(exc, TeacherUnavailable):
-                    raise  # keep the batch: a later flush re-sends it with the same seq
-                del self._buffer[:len(batch)]
-                self._report_seq += 1
-                exc.reports = batch  # type: ignore[attr-defined]  # the rejected reports, for inspection
-                raise
-            del self._buffer[:len(batch)]
-            self._report_seq += 1
-
-    @property
-    def buffered_reports(self) -> int:
-        return len(self._buffer)
-
     def report_steps(self, records: Iterable[StepRecord | Mapping[str, Any]]) -> None:
         """Publish per-step records (for teachers that use them); not acknowledged."""
         items = [r if isinstance(r, StepRecord) else StepRecord(int(r["task_id"]), float(r["reward"]),
@@ -249,7 +277,16 @@ class TeacherClient:
         self._subscribers.append(self._require_session().declare_subscriber(
             self.keys.teacher(self.curriculum, "monitor"), on_sample))
 
-    # ------------------------------------------------------------------------------ plumbing
+    # ------------------------------------------------------------------------------ transport
+
+    def _send_sample(self, seq: int, n: int) -> list[tuple[int, Sequence[float]]]:
+        payload = SampleRequest(self.client_id, seq, n).encode()
+        reply = SampleReply.decode(self._request(self.keys.teacher(self.curriculum, "sample"), payload))
+        return [(t.task_id, t.params) for t in reply.tasks]
+
+    def _send_report(self, seq: int, reports: list[EpisodeReport]) -> None:
+        payload = ReportRequest(self.client_id, seq, reports).encode()
+        ReportReply.decode(self._request(self.keys.teacher(self.curriculum, "report"), payload))
 
     def _require_session(self) -> zenoh.Session:
         if self._session is None:

@@ -98,24 +98,27 @@ class Curriculum:
 
     # ------------------------------------------------------------------------------ requests
 
-    def cached_sample(self, client: str, seq: int) -> list[tuple[int, list[float]]] | None:
-        """The tasks already returned for this (client, seq), if it was that client's last sample."""
+    def sample_event(self, client: str, seq: int, n: int) -> tuple[list[tuple[int, list[float]]] | None,
+                                                                    dict[str, Any] | None]:
+        """For a sample request: ``(tasks, None)`` when it repeats the client's last one (nothing to
+        apply), else ``(None, event)``: the caller logs the event, then :meth:`apply` returns the tasks."""
         record = self.clients.get(client)
         if record is not None and record.last_sample_seq == seq:
-            return record.last_sample
-        return None
+            return record.last_sample, None
+        return None, {"op": "sample", "client": client, "seq": seq, "n": n}
 
-    def report_is_duplicate(self, client: str, seq: int) -> bool:
+    def report_event(self, client: str, seq: int, reports: Sequence[EpisodeReport]) -> dict[str, Any] | None:
+        """For a report batch: None when this (client, seq) was already applied, else the event to
+        log and apply.  Raises UnknownTaskError, changing nothing, unless every task is pending."""
         record = self.clients.get(client)
-        return record is not None and record.report_applied(seq)
-
-    def check_report(self, reports: Sequence[EpisodeReport]) -> None:
-        """Raise UnknownTaskError unless every report names a pending task (nothing is changed)."""
+        if record is not None and record.report_applied(seq):
+            return None
         for report in reports:
             if report.task_id not in self.pending:
                 if report.task_id < self.next_task_id:
                     raise UnknownTaskError(f"task {report.task_id} of curriculum {self.name!r} was already reported")
                 raise UnknownTaskError(f"task {report.task_id} was never sampled from curriculum {self.name!r}")
+        return {"op": "report", "client": client, "seq": seq, "reports": [r.to_wire() for r in reports]}
 
     def apply(self, event: Mapping[str, Any]) -> Any:
         """Apply one logged event; returns the sampled tasks for a sample event."""

@@ -201,9 +201,9 @@ class TeacherDaemon:
         request = SampleRequest.decode(payload)
         with self._lock:
             hosted = self._hosted(query.key_expr)
-            tasks = hosted.curriculum.cached_sample(request.client, request.seq)
-            if tasks is None:
-                tasks = hosted.record({"op": "sample", "client": request.client, "seq": request.seq, "n": request.n})
+            tasks, event = hosted.curriculum.sample_event(request.client, request.seq, request.n)
+            if event is not None:
+                tasks = hosted.record(event)
                 self._maybe_snapshot(hosted)
         return SampleReply([WireTask(tid, params) for tid, params in tasks]).encode()
 
@@ -211,15 +211,13 @@ class TeacherDaemon:
         request = ReportRequest.decode(payload)
         with self._lock:
             hosted = self._hosted(query.key_expr)
-            curriculum = hosted.curriculum
-            if curriculum.report_is_duplicate(request.client, request.seq):
-                return ReportReply(request.seq, 0, True).encode()
             try:
-                curriculum.check_report(request.reports)
+                event = hosted.curriculum.report_event(request.client, request.seq, request.reports)
             except UnknownTaskError as exc:
                 raise UnknownTask(str(exc)) from None
-            hosted.record({"op": "report", "client": request.client, "seq": request.seq,
-                           "reports": [r.to_wire() for r in request.reports]})
+            if event is None:
+                return ReportReply(request.seq, 0, True).encode()
+            hosted.record(event)
             self._maybe_snapshot(hosted)
         return ReportReply(request.seq, len(request.reports), False).encode()
 

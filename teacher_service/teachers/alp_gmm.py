@@ -142,25 +142,27 @@ def _squared_distances(rows: np.ndarray, point: np.ndarray) -> np.ndarray:
 
 
 class NearestNeighbourIndex:
-    """Exact nearest neighbour over an append-only set of points (the logarithmic method).
+    """Exact nearest neighbour over an append-only set of points (a logarithmic method).
 
     Points live in one growing array.  The oldest are covered by KD-trees over contiguous index
-    ranges of ``buffer_size * 2**j`` points, sizes strictly decreasing from oldest to newest (the
-    set bits of a binary counter); the newest ``< buffer_size`` points sit in an unsorted buffer
-    scanned with numpy.  A full buffer becomes a tree merged with the trailing trees of equal size,
-    so each point is rebuilt O(log n) times over its life (amortised insertion O(log^2 n)) and a
-    query visits at most log2(n / buffer_size) + 1 trees plus the buffer.  The layout depends only
-    on the number of points, so :meth:`from_points` rebuilds exactly the same structure.
+    ranges, larger the older; the newest ``< buffer_size`` points sit in an unsorted buffer scanned
+    with numpy.  A full buffer becomes a tree, then the two newest trees are merged (one rebuild
+    over their joint range) while the older is at most ``merge_ratio`` times the newer.  With
+    ``merge_ratio`` 1 this is the binary counter (sizes ``buffer_size * 2**j``); larger ratios keep
+    fewer trees (each query costs ~12 us of Python overhead per tree) for a few more rebuilds: each
+    point is rebuilt O(ratio * log n) times over its life, a query visits O(log n / log ratio) trees.
+    The layout depends only on the number of points, so :meth:`from_points` rebuilds the same one.
 
-    Ties: a query returns the smallest squared distance; between trees and the buffer the more
-    recent candidate wins, inside the buffer the most recent point, inside one tree the tree's pick.
+    Ties: the smallest distance wins; between trees and the buffer the more recent candidate, inside
+    the buffer the most recent point, inside one tree the tree's own (deterministic) pick.
     """
 
-    def __init__(self, ndim: int, buffer_size: int = 256):
-        if buffer_size < 1:
-            raise ValueError("buffer_size must be at least 1")
+    def __init__(self, ndim: int, buffer_size: int = 256, merge_ratio: int = 8):
+        if buffer_size < 1 or merge_ratio < 1:
+            raise ValueError("buffer_size and merge_ratio must be at least 1")
         self.ndim = ndim
         self.buffer_size = buffer_size
+        self.merge_ratio = merge_ratio
         self._points = np.empty((max(64, buffer_size), ndim), dtype=np.float64)
         self._size = 0
         self._trees: list[tuple[int, int, cKDTree]] = []  # (start, end, tree over points[start:end])
@@ -176,8 +178,8 @@ class NearestNeighbourIndex:
         return view
 
     @property
-    def tree_sizes(self) -> list[int]:
-        return [end - start for start, end, _ in self._trees]
+    def tree_ranges(self) -> list[tuple[int, int]]:
+        return [(start, end) for start, end, _ in self._trees]
 
     @property
     def _buffer_start(self) -> int:
@@ -194,44 +196,52 @@ class NearestNeighbourIndex:
         self._points[index] = point
         self._size += 1
         if self._size - self._buffer_start == self.buffer_size:
-            self._flush_buffer()
+            ranges = self._merged_ranges(self.tree_ranges, self._buffer_start, self._size)
+            start, end = ranges[-1]
+            while self._trees and self._trees[-1][0] >= start:
+                self._trees.pop()
+            self._trees.append((start, end, self._build(start, end)))
         return index
 
-    def _flush_buffer(self) -> None:
-        start, size = self._buffer_start, self.buffer_size
-        while self._trees and self._trees[-1][1] - self._trees[-1][0] == size:
-            start = self._trees.pop()[0]
-            size *= 2
-        self._trees.append((start, self._size, self._build(start, self._size)))
+    def _merged_ranges(self, ranges: list[tuple[int, int]], start: int, end: int) -> list[tuple[int, int]]:
+        """``ranges`` after the range [start, end) is added and the merge rule applied."""
+        ranges.append((start, end))
+        while len(ranges) >= 2:
+            (old_start, old_end), (new_start, new_end) = ranges[-2], ranges[-1]
+            if old_end - old_start > self.merge_ratio * (new_end - new_start):
+                break
+            ranges[-2:] = [(old_start, new_end)]
+        return ranges
 
     def _build(self, start: int, end: int) -> cKDTree:
         # balanced_tree=False (sliding midpoint) builds large trees about twice as fast.
         return cKDTree(self._points[start:end], balanced_tree=False)
 
     def nearest(self, point: np.ndarray) -> tuple[int, float]:
-        """(index, squared distance) of the point nearest to ``point``; the index must not be empty."""
+        """(index, Euclidean distance) of the point nearest to ``point``; the index must not be empty."""
         if self._size == 0:
             raise ValueError("nearest() on an empty index")
-        point = np.asarray(point, dtype=np.float64)
-        best_index, best_d2 = -1, np.inf
+        query = np.asarray(point, dtype=np.float64).reshape(1, self.ndim)  # a 2-D query is faster
+        best_index, best_distance = -1, np.inf
         for start, _end, tree in self._trees:  # oldest first, so "<=" lets the more recent win ties
-            _, j = tree.query(point)
-            index = start + int(j)
-            d2 = float(_squared_distances(self._points[index:index + 1], point)[0])
-            if d2 <= best_d2:
-                best_index, best_d2 = index, d2
+            distance, j = tree.query(query)
+            if distance[0] <= best_distance:
+                best_index, best_distance = start + int(j[0]), float(distance[0])
         start = self._buffer_start
         if self._size > start:
-            d2s = _squared_distances(self._points[start:self._size], point)
-            j = len(d2s) - 1 - int(np.argmin(d2s[::-1]))  # the most recent of equal minima
-            if d2s[j] <= best_d2:
-                best_index, best_d2 = start + j, float(d2s[j])
-        return best_index, best_d2
+            diff = self._points[start:self._size] - query
+            d2 = np.einsum("ij,ij->i", diff, diff)
+            j = len(d2) - 1 - int(np.argmin(d2[::-1]))  # the most recent of equal minima
+            distance = float(np.sqrt(d2[j]))
+            if distance <= best_distance:
+                best_index, best_distance = start + j, distance
+        return best_index, best_distance
 
     @classmethod
-    def from_points(cls, points: np.ndarray, ndim: int, buffer_size: int = 256) -> "NearestNeighbourIndex":
+    def from_points(cls, points: np.ndarray, ndim: int, buffer_size: int = 256,
+                    merge_ratio: int = 8) -> "NearestNeighbourIndex":
         """The index that adding ``points`` one by one would give, built directly."""
-        index = cls(ndim, buffer_size)
+        index = cls(ndim, buffer_size, merge_ratio)
         points = np.asarray(points, dtype=np.float64).reshape(-1, ndim)
         n = len(points)
         capacity = len(index._points)
@@ -240,12 +250,10 @@ class NearestNeighbourIndex:
         index._points = np.empty((capacity, ndim), dtype=np.float64)
         index._points[:n] = points
         index._size = n
-        start, blocks = 0, n // buffer_size
-        for bit in reversed(range(blocks.bit_length())):
-            if blocks >> bit & 1:
-                end = start + buffer_size * (1 << bit)
-                index._trees.append((start, end, index._build(start, end)))
-                start = end
+        ranges: list[tuple[int, int]] = []
+        for end in range(buffer_size, n + 1, buffer_size):
+            ranges = index._merged_ranges(ranges, ranges[-1][1] if ranges else 0, end)
+        index._trees = [(start, end, index._build(start, end)) for start, end in ranges]
         return index
 
 

@@ -1,0 +1,32 @@
+# Two commands for a fresh machine: `make demo` and `make test` (both bootstrap .venv on first use).
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed
+EXTRAS ?= env,test
+
+.PHONY: demo test test-all perf bootstrap clean
+
+$(STAMP): pyproject.toml
+	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	@$(PY) -m pip install --quiet --upgrade pip
+	@$(PY) -m pip install --quiet -e ".[$(EXTRAS)]"
+	@touch $(STAMP)
+
+bootstrap: $(STAMP)
+
+demo: $(STAMP)
+	@$(PY) -m tma demo
+
+test: $(STAMP)
+	@$(PY) -m pytest -q
+
+test-all: $(STAMP)
+	@$(PY) -m pytest -q -m ""
+
+perf: $(STAMP)
+	@$(PY) -m perf.teacher_rtt
+	@$(PY) -m perf.teacher_throughput --clients 8
+
+clean:
+	rm -rf $(VENV) .pytest_cache .hypothesis

@@ -1,0 +1,379 @@
+"""Conformance kit: checks any teacher daemon over the wire against protocol v1.
+
+    python -m protocol.conformance --connect tcp/127.0.0.1:7447 [--namespace NS]
+
+It creates its own uniquely named curricula (and deletes them at the end), then checks round
+trips, task-id accounting, idempotent re-sends, atomic batches, isolation between curricula, every
+error code a client can provoke, version mismatches, and that after every bad message the daemon
+still answers and no curriculum changed.  One line per check, then ``N passed, N failed``; the exit
+code is non-zero if any check failed.  Only this package's own message types are used, plus raw
+bytes for the malformed cases, so the kit is a second, independent reader of the contract.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import threading
+import time
+import uuid
+from dataclasses import dataclass
+from typing import Any, Callable
+
+import msgpack
+
+from .errors import ErrorCode
+from .keys import PROTOCOL_VERSION, Keys
+from .messages import (ControlRequest, CreateSpec, EpisodeReport, ErrorReply, ReportReply, ReportRequest,
+                       SampleReply, SampleRequest, encode_info_request, unpack)
+from .session import DEFAULT_ENDPOINT, SessionOptions, open_session
+
+SPACE = {"name": "conformance", "dims": [{"name": "a", "low": -1.0, "high": 1.0},
+                                          {"name": "b", "low": 0.0, "high": 10.0}]}
+
+
+@dataclass
+class CheckResult:
+    name: str
+    passed: bool
+    detail: str
+
+    def line(self) -> str:
+        return f"{'PASS' if self.passed else 'FAIL'} {self.name}: {self.detail}"
+
+
+class CheckFailed(AssertionError):
+    pass
+
+
+def expect(condition: bool, message: str) -> None:
+    if not condition:
+        raise CheckFailed(message)
+
+
+class Wire:
+    """Raw request/reply over a zenoh session: returns (ok payload, None) or (None, ErrorReply)."""
+
+    def __init__(self, session: Any, keys: Keys, timeout: float):
+        self.session, self.keys, self.timeout = session, keys, timeout
+
+    def get(self, key: str, payload: bytes) -> tuple[dict[str, Any] | None, ErrorReply | None]:
+        for _ in range(3):  # tolerate a route that is still being established
+            for reply in self.session.get(key, payload=payload, timeout=self.timeout):
+                if reply.ok is not None:
+                    return unpack(reply.ok.payload.to_bytes()), None
+                return None, ErrorReply.decode(reply.err.payload.to_bytes())
+            time.sleep(0.2)
+        raise CheckFailed(f"no reply on {key}")
+
+    def teacher(self, curriculum: str, op: str, payload: bytes) -> tuple[dict[str, Any] | None, ErrorReply | None]:
+        return self.get(self.keys.teacher(curriculum, op), payload)
+
+    def ok(self, curriculum: str, op: str, payload: bytes) -> dict[str, Any]:
+        body, error = self.teacher(curriculum, op, payload)
+        expect(error is None, f"{op} failed: {error.code.value if error else ''} {error.message if error else ''}")
+        return body  # type: ignore[return-value]
+
+    def error(self, curriculum: str, op: str, payload: bytes, code: ErrorCode) -> ErrorReply:
+        body, error = self.teacher(curriculum, op, payload)
+        expect(error is not None, f"{op}: expected error {code.value}, got a success reply {body}")
+        expect(error.code is code, f"{op}: expected error {code.value}, got {error.code.value}: {error.message}")
+        expect(bool(error.message.strip()), f"{op}: error {code.value} carries no message")
+        return error
+
+    def digest(self, curriculum: str) -> str:
+        return self.ok(curriculum, "control", ControlRequest("snapshot").encode())["digest"]
+
+    def stats(self, curriculum: str) -> dict[str, Any]:
+        return self.ok(curriculum, "control", ControlRequest("stats").encode())["stats"]
+
+
+def _raw(obj: Any) -> bytes:
+    return msgpack.packb(obj, use_bin_type=True)
+
+
+class Conformance:
+    def __init__(self, wire: Wire, monitor_timeout: float):
+        self.wire = wire
+        self.monitor_timeout = monitor_timeout
+        tag = uuid.uuid4().hex[:8]
+        self.main = f"conf-{tag}-main"
+        self.other = f"conf-{tag}-other"
+        self.client = f"conf-{tag}"
+        self.sample_seq = 0
+        self.report_seq = 0
+        self.results: list[CheckResult] = []
+
+    # ---------------------------------------------------------------------------- helpers
+
+    def create(self, name: str, teacher: str = "random", seed: int = 7, **kw: Any) -> dict[str, Any]:
+        spec = CreateSpec(teacher=teacher, space=kw.pop("space", SPACE), expert_knowledge=kw.pop("ek", "low"),
+                          hyperparameters=kw.pop("hyperparameters", {}), seed=seed)
+        return self.wire.ok(name, "control", ControlRequest("create", spec, kw.pop("exist_ok", False)).encode())
+
+    def sample(self, name: str, n: int, seq: int | None = None) -> list[Any]:
+        if seq is None:
+            seq, self.sample_seq = self.sample_seq, self.sample_seq + 1
+        body = self.wire.ok(name, "sample", SampleRequest(self.client, seq, n).encode())
+        return SampleReply.decode(_raw(body)).tasks
+
+    def report(self, name: str, reports: list[EpisodeReport], seq: int | None = None) -> ReportReply:
+        if seq is None:
+            seq, self.report_seq = self.report_seq, self.report_seq + 1
+        body = self.wire.ok(name, "report", ReportRequest(self.client, seq, reports).encode())
+        return ReportReply.decode(_raw(body))
+
+    def check(self, name: str, fn: Callable[[], str]) -> None:
+        try:
+            detail = fn() or "ok"
+            self.results.append(CheckResult(name, True, detail))
+        except CheckFailed as exc:
+            self.results.append(CheckResult(name, False, str(exc)))
+        except Exception as exc:  # a crash of the kit itself counts as a failure, with its reason
+            self.results.append(CheckResult(name, False, f"{type(exc).__name__}: {exc}"))
+
+    def bad_input(self, name: str, curriculum: str, op: str, payload: bytes, code: ErrorCode) -> None:
+        """A bad message gets ``code``; afterwards the daemon answers and no curriculum changed."""
+        def run() -> str:
+            before = (self.wire.digest(self.main), self.wire.digest(self.other))
+            error = self.wire.error(curriculum, op, payload, code)
+            after = (self.wire.digest(self.main), self.wire.digest(self.other))
+            expect(before == after, "a rejected request changed a curriculum's state")
+            return f"{code.value} ({error.message[:70]})"
+        self.check(name, run)
+
+    # ---------------------------------------------------------------------------- checks
+
+    def run(self) -> list[CheckResult]:
+        self.check("daemon_info", self.daemon_info)
+        self.check("create", lambda: self.create_main())
+        if not self.results[-1].passed:
+            return self.results
+        self.check("create_exist_ok_attaches", self.attach)
+        self.check("describe", self.describe)
+        self.check("sample_round_trip", self.sample_round_trip)
+        self.check("report_round_trip", self.report_round_trip)
+        self.check("resent_report_is_idempotent", self.resent_report)
+        self.check("resent_sample_is_idempotent", self.resent_sample)
+        self.check("task_id_accounting", self.accounting)
+        self.check("report_batch_is_atomic", self.atomic_batch)
+        self.check("curricula_are_isolated", self.isolation)
+        self.error_checks()
+        self.check("monitor_stream", self.monitor)
+        self.check("delete_leaves_others_untouched", self.delete)
+        return self.results
+
+    def daemon_info(self) -> str:
+        ids = [str(r.ok.key_expr).rsplit("/", 1)[-1]
+               for r in self.wire.session.liveliness().get(self.wire.keys.alive_teacher_any(), timeout=2.0)
+               if r.ok is not None]
+        expect(bool(ids), "no teacher liveliness token")
+        body, error = self.wire.get(self.wire.keys.daemon_info(ids[0]), encode_info_request())
+        expect(error is None and body is not None, f"info request failed: {error}")
+        expect(body.get("protocol") == PROTOCOL_VERSION, f"daemon speaks protocol {body.get('protocol')}")
+        return f"daemon {ids[0]} ({len(ids)} alive), {len(body.get('curricula', []))} curricula"
+
+    def create_main(self) -> str:
+        body = self.create(self.main)
+        expect(body.get("created") is True, f"created flag is {body.get('created')}")
+        self.create(self.other, seed=8)
+        return f"{self.main} and {self.other}"
+
+    def attach(self) -> str:
+        body = self.create(self.main, exist_ok=True)
+        expect(body.get("created") is False, "a create with exist_ok of the same config must attach, not recreate")
+        return "attached"
+
+    def describe(self) -> str:
+        body = self.wire.ok(self.main, "control", ControlRequest("describe").encode())
+        names = [d["name"] for d in body["space"]["dims"]]
+        expect(names == ["a", "b"], f"space names {names}")
+        expect(body["stats"]["episodes"] == 0, "a fresh curriculum has episodes")
+        return f"teacher {body['teacher']['name']}, dims {names}"
+
+    def sample_round_trip(self) -> str:
+        tasks = self.sample(self.main, 5)
+        expect(len(tasks) == 5, f"asked 5 tasks, got {len(tasks)}")
+        expect(len({t.task_id for t in tasks}) == 5, "task ids are not unique")
+        for t in tasks:
+            expect(len(t.params) == 2, f"task has {len(t.params)} params, space has 2")
+            expect(-1 <= t.params[0] <= 1 and 0 <= t.params[1] <= 10, f"task {t.params} outside the bounds")
+        self.tasks = tasks
+        expect(self.wire.stats(self.main)["pending"] == 5, "pending count is not 5 after sampling 5")
+        return f"ids {[t.task_id for t in tasks]}"
+
+    def report_round_trip(self) -> str:
+        reply = self.report(self.main, [EpisodeReport(t.task_id, float(i * 10)) for i, t in enumerate(self.tasks[:3])])
+        expect(reply.applied == 3 and not reply.duplicate, f"reply {reply}")
+        self.last_report_seq = reply.acked
+        stats = self.wire.stats(self.main)
+        expect(stats["episodes"] == 3 and stats["pending"] == 2, f"stats after 3 reports: {stats}")
+        return "3 episodes counted, 2 pending"
+
+    def resent_report(self) -> str:
+        before = self.wire.digest(self.main)
+        reply = self.report(self.main, [EpisodeReport(t.task_id, 0.0) for t in self.tasks[:3]], seq=self.last_report_seq)
+        expect(reply.duplicate and reply.applied == 0, f"re-sent batch not recognised as duplicate: {reply}")
+        expect(self.wire.stats(self.main)["episodes"] == 3, "a re-sent batch was counted twice")
+        expect(self.wire.digest(self.main) == before, "a re-sent batch changed the state")
+        return "acknowledged again, counted once"
+
+    def resent_sample(self) -> str:
+        seq = self.sample_seq
+        first = self.sample(self.main, 2, seq=seq)
+        again = self.sample(self.main, 2, seq=seq)
+        self.sample_seq += 1
+        expect([t.task_id for t in first] == [t.task_id for t in again], "a re-sent sample returned other tasks")
+        expect(self.wire.stats(self.main)["samples"] == 7, "a re-sent sample was counted twice")
+        self.report(self.main, [EpisodeReport(t.task_id, 1.0) for t in first])
+        return f"same ids {[t.task_id for t in first]}"
+
+    def accounting(self) -> str:
+        stats = self.wire.stats(self.main)
+        expect(stats["samples"] - stats["episodes"] == stats["pending"], f"samples - episodes != pending: {stats}")
+        self.bad_input_inline(self.main, [EpisodeReport(self.tasks[0].task_id, 1.0)], "already-reported task")
+        self.bad_input_inline(self.main, [EpisodeReport(10**9, 1.0)], "never-sampled task")
+        return f"{stats['samples']} sampled = {stats['episodes']} reported + {stats['pending']} pending"
+
+    def bad_input_inline(self, name: str, reports: list[EpisodeReport], what: str) -> None:
+        before = self.wire.digest(name)
+        self.wire.error(name, "report", ReportRequest(self.client, self.report_seq, reports).encode(),
+                        ErrorCode.UNKNOWN_TASK)
+        expect(self.wire.digest(name) == before, f"a report of a {what} changed the state")
+
+    def atomic_batch(self) -> str:
+        pending = self.tasks[3]
+        self.bad_input_inline(self.main, [EpisodeReport(pending.task_id, 5.0), EpisodeReport(10**9 + 1, 5.0)],
+                              "batch with one unknown task")
+        reply = self.report(self.main, [EpisodeReport(pending.task_id, 5.0)])
+        expect(reply.applied == 1, "the valid report was not accepted after the rejected batch")
+        return "rejected batch applied nothing"
+
+    def isolation(self) -> str:
+        before = self.wire.digest(self.other)
+        tasks = self.sample(self.main, 3)
+        self.report(self.main, [EpisodeReport(t.task_id, 100.0) for t in tasks])
+        expect(self.wire.digest(self.other) == before, "activity on one curriculum changed another")
+        other_tasks = self.sample(self.other, 1)
+        self.wire.error(self.main, "report", ReportRequest(self.client, self.report_seq,
+                                                           [EpisodeReport(other_tasks[0].task_id + 10**6, 1.0)]).encode(),
+                        ErrorCode.UNKNOWN_TASK)
+        return "other curriculum unchanged"
+
+    def error_checks(self) -> None:
+        c, m = self.client, self.main
+        v = PROTOCOL_VERSION
+        nan_report = _raw({"v": v, "client": c, "seq": 999, "reports": [{"task_id": 0, "return": math.nan}]})
+        cases = [
+            ("bad_request_random_bytes", m, "sample", b"\xc1\xff\x00garbage", ErrorCode.BAD_REQUEST),
+            ("bad_request_empty_payload", m, "report", b"", ErrorCode.BAD_REQUEST),
+            ("bad_request_not_a_map", m, "sample", _raw([1, 2, 3]), ErrorCode.BAD_REQUEST),
+            ("bad_request_missing_version", m, "sample", _raw({"client": c, "seq": 0, "n": 1}), ErrorCode.BAD_REQUEST),
+            ("bad_request_wrong_type", m, "sample", _raw({"v": v, "client": c, "seq": "0", "n": 1}),
+             ErrorCode.BAD_REQUEST),
+            ("bad_request_unknown_field", m, "sample", _raw({"v": v, "client": c, "seq": 0, "n": 1, "x": 1}),
+             ErrorCode.BAD_REQUEST),
+            ("bad_request_n_out_of_range", m, "sample", _raw({"v": v, "client": c, "seq": 0, "n": 0}),
+             ErrorCode.BAD_REQUEST),
+            ("bad_request_nan_return", m, "report", nan_report, ErrorCode.BAD_REQUEST),
+            ("bad_request_bad_client_id", m, "sample", _raw({"v": v, "client": "a/b", "seq": 0, "n": 1}),
+             ErrorCode.BAD_REQUEST),
+            ("bad_request_unknown_control_op", m, "control", _raw({"v": v, "op": "explode"}), ErrorCode.BAD_REQUEST),
+            ("version_mismatch", m, "sample", _raw({"v": v + 1, "client": c, "seq": 0, "n": 1}),
+             ErrorCode.VERSION_MISMATCH),
+            ("version_mismatch_control", m, "control", _raw({"v": 0, "op": "stats"}), ErrorCode.VERSION_MISMATCH),
+            ("unknown_curriculum_sample", f"{m}-absent", "sample", SampleRequest(c, 0, 1).encode(),
+             ErrorCode.UNKNOWN_CURRICULUM),
+            ("unknown_curriculum_control", f"{m}-absent", "control", ControlRequest("describe").encode(),
+             ErrorCode.UNKNOWN_CURRICULUM),
+            ("curriculum_exists", m, "control",
+             ControlRequest("create", CreateSpec("random", SPACE, "low", {}, seed=999)).encode(),
+             ErrorCode.CURRICULUM_EXISTS),
+            ("unknown_teacher", f"{m}-x", "control",
+             ControlRequest("create", CreateSpec("no_such_teacher", SPACE)).encode(), ErrorCode.UNKNOWN_TEACHER),
+            ("invalid_config_hyperparameter", f"{m}-x", "control",
+             ControlRequest("create", CreateSpec("adr", SPACE, "low", {"p_b": 7.0})).encode(),
+             ErrorCode.INVALID_CONFIG),
+            ("invalid_config_unknown_hyperparameter", f"{m}-x", "control",
+             ControlRequest("create", CreateSpec("random", SPACE, "low", {"bogus": 1})).encode(),
+             ErrorCode.INVALID_CONFIG),
+            ("invalid_config_space", f"{m}-x", "control",
+             ControlRequest("create", CreateSpec("random", {"dims": [{"name": "a", "low": 1.0, "high": 0.0}]})).encode(),
+             ErrorCode.INVALID_CONFIG),
+            ("invalid_config_expert_knowledge", f"{m}-x", "control",
+             ControlRequest("create", CreateSpec("adr", SPACE, "none")).encode(), ErrorCode.INVALID_CONFIG),
+            ("unknown_task", m, "report", ReportRequest(c, 10**6, [EpisodeReport(10**12, 0.0)]).encode(),
+             ErrorCode.UNKNOWN_TASK),
+        ]
+        for name, curriculum, op, payload, code in cases:
+            self.bad_input(name, curriculum, op, payload, code)
+        self.check("error_codes_reachable", lambda: self.codes_covered({case[4] for case in cases}))
+
+    def codes_covered(self, covered: set[ErrorCode]) -> str:
+        reachable = {code for code in ErrorCode if code is not ErrorCode.INTERNAL}
+        expect(covered >= reachable, f"codes never provoked: {sorted(c.value for c in reachable - covered)}")
+        return f"{len(reachable)} client-reachable codes provoked (INTERNAL is a daemon fault)"
+
+    def monitor(self) -> str:
+        if self.monitor_timeout <= 0:
+            return "skipped (--monitor-timeout 0)"
+        got = threading.Event()
+        received: list[dict[str, Any]] = []
+
+        def on_sample(sample: Any) -> None:
+            received.append(unpack(sample.payload.to_bytes()))
+            got.set()
+        sub = self.wire.session.declare_subscriber(self.wire.keys.teacher(self.main, "monitor"), on_sample)
+        try:
+            expect(got.wait(self.monitor_timeout), f"no monitor message within {self.monitor_timeout} s")
+        finally:
+            sub.undeclare()
+        msg = received[0]
+        expect(msg.get("curriculum") == self.main and "stats" in msg and "samples" in msg, f"monitor message {msg}")
+        return f"{len(msg['samples'])} non-exploratory samples, {msg['stats']['episodes']} episodes"
+
+    def delete(self) -> str:
+        before = self.wire.digest(self.other)
+        self.wire.ok(self.main, "control", ControlRequest("delete").encode())
+        self.wire.error(self.main, "sample", SampleRequest(self.client, 10**6, 1).encode(), ErrorCode.UNKNOWN_CURRICULUM)
+        expect(self.wire.digest(self.other) == before, "deleting a curriculum changed another")
+        self.wire.ok(self.other, "control", ControlRequest("delete").encode())
+        return "deleted; the other curriculum kept its state"
+
+
+def run_conformance(connect: str = DEFAULT_ENDPOINT, namespace: str | None = None, root: str = "tma",
+                    timeout: float = 5.0, monitor_timeout: float = 15.0, ready_timeout: float = 10.0) -> list[CheckResult]:
+    with open_session(SessionOptions(connect=[connect], namespace=namespace)) as session:
+        keys = Keys(root)
+        deadline = time.monotonic() + ready_timeout
+        while not any(r.ok is not None for r in session.liveliness().get(keys.alive_teacher_any(), timeout=1.0)):
+            if time.monotonic() > deadline:
+                return [CheckResult("daemon_reachable", False, f"no teacher daemon at {connect} within {ready_timeout} s")]
+            time.sleep(0.1)
+        return Conformance(Wire(session, keys, timeout), monitor_timeout).run()
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m protocol.conformance", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--connect", default=DEFAULT_ENDPOINT)
+    parser.add_argument("--namespace", default=None)
+    parser.add_argument("--root", default="tma")
+    parser.add_argument("--timeout", type=float, default=5.0, help="seconds to wait for each reply")
+    parser.add_argument("--monitor-timeout", type=float, default=15.0,
+                        help="seconds to wait for a monitor message (0 skips the check)")
+    args = parser.parse_args(argv)
+    try:
+        results = run_conformance(args.connect, args.namespace, args.root, args.timeout, args.monitor_timeout)
+    except ValueError as exc:
+        print(f"conformance: {exc}", file=sys.stderr)
+        return 2
+    for result in results:
+        print(result.line())
+    passed = sum(r.passed for r in results)
+    print(f"{passed} passed, {len(results) - passed} failed")
+    return 0 if passed == len(results) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
