@@ -12,11 +12,15 @@ DT = 1.0 / FPS
 SCALE = 30.0
 GRAVITY = -10.0
 
-# pymunk solver settings (see ENGINEERING-NOTES, "pymunk"): 2 substeps x 20 iterations.
-SUBSTEPS = 2
-ITERATIONS = 20
+# pymunk solver settings. Measured on classic_bipedal (limp fall, random actions): 2 substeps x
+# 20 iterations let the pivots open by ~4 cm under the hull's impact and the error correction
+# then threw the walker back up (+40 J); 8 x 25 keeps pivot errors near 1 cm, limit overshoot
+# near 0.02 rad, no rebound, at ~13k steps/s (physics is not the bottleneck). The stiffer joint
+# bias pow(0.5, 60) gave more rebound here than Chipmunk's default pow(0.9, 60), kept below.
+SUBSTEPS = 8
+ITERATIONS = 25
 COLLISION_SLOP = 0.005  # metres; pymunk's default (0.1) is meant for pixel units
-JOINT_ERROR_BIAS = math.pow(0.5, 60)
+JOINT_ERROR_BIAS = math.pow(1.0 - 0.1, 60)
 
 VIEWPORT_W = 600
 VIEWPORT_H = 400

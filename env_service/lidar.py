@@ -3,6 +3,11 @@
 Ray i points at angle 1.5 * i / 10 from the downward vertical towards +x, in world axes (not
 turning with the head), reaches LIDAR_RANGE metres and sees the terrain only. A reading is the
 fraction of the range at the first hit, 1.0 when nothing is hit.
+
+Speed: pymunk's Space.segment_query_first builds Python result objects per ray (~3.7 us each);
+with pymunk 7.4 we call Chipmunk's cpSpaceSegmentQueryFirst through pymunk's cffi handle and only
+read the hit fraction (~0.8 us each; Chipmunk reports alpha = 1 when nothing is hit). Any other
+pymunk falls back to the public query.
 """
 
 from __future__ import annotations
@@ -17,8 +22,19 @@ LIDAR_FILTER = pymunk.ShapeFilter(mask=CAT_TERRAIN)
 _OFFSETS = [(math.sin(LIDAR_SPREAD * i / N_LIDARS) * LIDAR_RANGE,
              -math.cos(LIDAR_SPREAD * i / N_LIDARS) * LIDAR_RANGE) for i in range(N_LIDARS)]
 
+try:
+    if not pymunk.version.startswith("7.4."):
+        raise ImportError(pymunk.version)
+    from pymunk._chipmunk import ffi as _ffi
+    from pymunk._chipmunk import lib as _lib
 
-def cast(space: pymunk.Space, origin: tuple[float, float]) -> list[float]:
+    _INFO = _ffi.new("cpSegmentQueryInfo *")
+    _QUERY_FIRST = _lib.cpSpaceSegmentQueryFirst
+except (ImportError, AttributeError):  # pragma: no cover - other pymunk versions
+    _QUERY_FIRST = None
+
+
+def _cast_public(space: pymunk.Space, origin) -> list[float]:
     x, y = origin
     query = space.segment_query_first
     out = []
@@ -28,7 +44,21 @@ def cast(space: pymunk.Space, origin: tuple[float, float]) -> list[float]:
     return out
 
 
-def endpoints(origin: tuple[float, float], fractions) -> list[tuple[float, float]]:
+def _cast_direct(space: pymunk.Space, origin) -> list[float]:
+    x, y = origin
+    start = (x, y)
+    cspace, info, query, filt = space._space, _INFO, _QUERY_FIRST, LIDAR_FILTER
+    out = []
+    for dx, dy in _OFFSETS:
+        query(cspace, start, (x + dx, y + dy), 0.0, filt, info)
+        out.append(info.alpha)
+    return out
+
+
+cast = _cast_public if _QUERY_FIRST is None else _cast_direct
+
+
+def endpoints(origin, fractions) -> list[tuple[float, float]]:
     """World points where each ray stopped (for rendering)."""
     x, y = origin
     return [(x + dx * f, y + dy * f) for (dx, dy), f in zip(_OFFSETS, fractions)]

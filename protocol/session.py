@@ -82,5 +82,5 @@ def _init_logging() -> None:
     global _log_ready
     with _log_init:
         if not _log_ready:
-            zenoh.init_log_from_env_or("warn")
+            zenoh.init_log_from_env_or("error")  # RUST_LOG=warn shows more
             _log_ready = True

@@ -119,10 +119,7 @@ def build_walker(space: pymunk.Space, spec: BodySpec, x: float, ground_y: float,
     bodies: dict[str, pymunk.Body] = {}
     to_add = []
     for index, part in enumerate(spec.parts):
-        px, py, pa = poses[part.name]
         body = pymunk.Body()
-        body.position = (x + px, dy + py)
-        body.angle = pa
         shapes = []
         for poly in part.polygons:
             shape = pymunk.Poly(body, poly)
@@ -136,6 +133,14 @@ def build_walker(space: pymunk.Space, spec: BodySpec, x: float, ground_y: float,
         to_add.append(body)
         to_add.extend(shapes)
     space.add(*to_add)
+    for part in spec.parts:
+        px, py, pa = poses[part.name]
+        body = bodies[part.name]
+        # Only now are mass and centre of gravity known (pymunk accumulates them when shapes
+        # enter the space); setting the angle turns about the centre of gravity, so set the
+        # angle first and then put the origin in place.
+        body.angle = pa
+        body.position = (x + px, dy + py)
 
     motors, motor_bodies, constraints = [], [], []
     for j in spec.joints:

@@ -119,7 +119,8 @@ def spider() -> BodySpec:
     hull = PartSpec("hull", (_ngon(14),), density=5.0, friction=0.1, critical=True,
                     color=(60, 60, 70))
     parts, joints = [hull], []
-    # Thighs rise outwards, shins come down, feet point down; front legs mirror back legs.
+    # Thighs rise outwards, shins come down, feet point down; back legs mirror front legs.
+    # The hip and ankle stops are tight on the side the weight pushes, so a limp spider stands.
     legs = (("front_a", +1, 2.2), ("front_b", +1, 2.6), ("back_a", -1, 2.2), ("back_b", -1, 2.6))
     for name, sgn, hip0 in legs:
         color = (110, 90, 70) if name.endswith("a") else (140, 115, 90)
@@ -131,11 +132,11 @@ def spider() -> BodySpec:
         parts += [thigh, shin, foot]
         joints += [
             JointSpec(f"{name}_hip", "hull", thigh.name, (sgn * 6 * P, -4 * P), (0.0, 12 * P),
-                      init_angle=sgn * hip0, limits=_around(sgn * hip0, 0.9), motor=HIP),
+                      init_angle=sgn * hip0, limits=_limits(sgn, hip0, 0.9, 0.3), motor=HIP),
             JointSpec(f"{name}_knee", thigh.name, shin.name, (0.0, -12 * P), (0.0, 13 * P),
-                      init_angle=sgn * knee0, limits=_around(sgn * knee0, 1.0), motor=KNEE),
+                      init_angle=sgn * knee0, limits=_limits(sgn, knee0, 1.0, 1.0), motor=KNEE),
             JointSpec(f"{name}_ankle", shin.name, foot.name, (0.0, -13 * P), (0.0, 6 * P),
-                      init_angle=sgn * ankle0, limits=_around(sgn * ankle0, 0.8), motor=KNEE,
+                      init_angle=sgn * ankle0, limits=_limits(sgn, ankle0, 0.3, 0.8), motor=KNEE,
                       contact_part=foot.name),
         ]
     return BodySpec("spider", tuple(parts), tuple(joints), head="hull", head_angle_penalty=False,
@@ -143,8 +144,11 @@ def spider() -> BodySpec:
                     description="Small round body on four three-segment legs.")
 
 
-def _around(centre, half):
-    return (centre - half, centre + half)
+def _limits(sgn, centre, below, above):
+    """Limits around a front-leg angle, mirrored (sgn = -1) for the back legs."""
+    if sgn > 0:
+        return (centre - below, centre + above)
+    return (-centre - above, -centre + below)
 
 
 def millipede() -> BodySpec:

@@ -302,8 +302,8 @@ class ALPGMM(Teacher):
             raise ValueError(f"task must have {self.space.ndim} values, got {x.shape[0]}")
         return x
 
-    def compute_alp(self, task: np.ndarray, episodic_return: float) -> float:
-        """ALP of this episode against the history; records the episode in the history."""
+    def _record_episode(self, task: np.ndarray, episodic_return: float) -> float:
+        """Adds the episode to the 1-NN history and returns its ALP against the history before it."""
         key = task.tobytes()
         known = self._task_ids.get(key)
         if known is not None:
@@ -317,7 +317,7 @@ class ALPGMM(Teacher):
 
     def episodic_update(self, task: np.ndarray, episodic_return: float, success: bool) -> None:
         x = self._as_task(task)
-        alp = self.compute_alp(x, float(episodic_return))
+        alp = self._record_episode(x, float(episodic_return))
         self._window.append(np.append(x, alp))
         self.episodes += 1
         if self.episodes % self.hp["n"] == 0:

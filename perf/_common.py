@@ -1,0 +1,115 @@
+"""Helpers shared by the perf scripts: child environments, daemons, percentiles, CPU accounting."""
+
+from __future__ import annotations
+
+import json
+import os
+import statistics
+import sys
+import time
+import uuid
+from pathlib import Path
+from typing import Any, Iterable, Sequence
+
+from teacher_service.launcher import DaemonProcess, free_tcp_port
+
+# Two cores: keep BLAS/OpenMP pools out of the way in every process we start.
+CHILD_THREAD_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+
+_CLK_TCK = os.sysconf("SC_CLK_TCK")
+
+
+def child_env() -> dict[str, str]:
+    """This process's environment with single-threaded BLAS and the repository on the path."""
+    env = {**os.environ, **CHILD_THREAD_ENV}
+    root = str(Path(__file__).resolve().parent.parent)
+    env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    return env
+
+
+def unique_namespace(prefix: str) -> str:
+    return f"perf-{prefix}-{os.getpid()}-{uuid.uuid4().hex[:8]}"
+
+
+def start_daemon(state_dir: Path | None, namespace: str, log_path: Path, fsync: str | None = None,
+                 extra_args: Sequence[str] = ()) -> DaemonProcess:
+    """A teacher daemon process on a free loopback port, in ``namespace``, ready to serve."""
+    args = list(extra_args)
+    if fsync is not None:
+        args += ["--fsync", fsync]
+    daemon = DaemonProcess(free_tcp_port(), state_dir, namespace=namespace, extra_args=args,
+                           log_path=log_path, env=dict(CHILD_THREAD_ENV))
+    return daemon.start(timeout=60.0)
+
+
+def stop_daemon(daemon: DaemonProcess | None) -> None:
+    if daemon is None:
+        return
+    try:
+        daemon.terminate(timeout=15.0)
+    finally:
+        daemon.kill()
+        if daemon.process is not None and daemon.process.stdout is not None:
+            daemon.process.stdout.close()
+
+
+def percentile(sorted_values: Sequence[float], q: float) -> float:
+    """Nearest-rank percentile (q in [0, 100]) of already sorted values."""
+    if not sorted_values:
+        return float("nan")
+    rank = max(1, min(len(sorted_values), int(-(-q * len(sorted_values) // 100))))
+    return float(sorted_values[rank - 1])
+
+
+def summarize_ns(samples_ns: Iterable[int]) -> dict[str, float]:
+    """p50 / p90 / p99 / max / mean in microseconds of nanosecond samples."""
+    values = sorted(samples_ns)
+    us = [v / 1000.0 for v in values]
+    return {
+        "p50": round(percentile(us, 50), 2),
+        "p90": round(percentile(us, 90), 2),
+        "p99": round(percentile(us, 99), 2),
+        "max": round(us[-1], 2) if us else float("nan"),
+        "mean": round(statistics.fmean(us), 2) if us else float("nan"),
+    }
+
+
+def process_cpu_s(pid: int) -> float:
+    """User + system CPU seconds used so far by process ``pid`` (all its threads), from /proc."""
+    try:
+        with open(f"/proc/{pid}/stat", "rb") as f:
+            fields = f.read().rsplit(b")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / _CLK_TCK  # utime, stime (fields 14, 15)
+    except (OSError, IndexError, ValueError):
+        return float("nan")
+
+
+def filesystem_of(path: Path) -> str:
+    """The filesystem type holding ``path`` (longest mount-point prefix in /proc/self/mounts)."""
+    path = Path(path).resolve()
+    best, kind = "", "unknown"
+    try:
+        with open("/proc/self/mounts") as f:
+            for line in f:
+                parts = line.split()
+                if len(parts) >= 3:
+                    mount = parts[1]
+                    if (str(path) == mount or str(path).startswith(mount.rstrip("/") + "/")) and len(mount) > len(best):
+                        best, kind = mount, parts[2]
+    except OSError:
+        pass
+    return kind
+
+
+def sleep_until_wall(t: float) -> None:
+    while True:
+        left = t - time.time()
+        if left <= 0:
+            return
+        time.sleep(min(left, 0.05))
+
+
+def emit(result: dict[str, Any]) -> None:
+    """The single machine-readable line every perf script ends with."""
+    sys.stdout.flush()
+    print(json.dumps(result, sort_keys=False), flush=True)

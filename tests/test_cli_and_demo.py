@@ -1,0 +1,56 @@
+"""The ``tma`` command line and the demo, as a user runs them."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+from teacher_service.teachers import TEACHERS
+
+
+def tma(*args: str, timeout: float = 120) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "tma", *args], capture_output=True, text=True, timeout=timeout)
+
+
+def test_teacher_list_shows_every_teacher_with_hyperparameters_and_levels():
+    out = tma("teacher", "list")
+    assert out.returncode == 0
+    for name, cls in TEACHERS.items():
+        assert f"{name}: " in out.stdout
+        for hp in cls.hyperparameters:
+            assert hp.name in out.stdout
+    assert "expert knowledge: high, low\n" in out.stdout  # ADR
+    rows = json.loads(tma("teacher", "list", "--json").stdout)
+    adr = next(r for r in rows if r["name"] == "adr")
+    assert {h["name"]: h["default"] for h in adr["hyperparameters"]} == {
+        "t_L": 0.0, "t_H": 180.0, "p_b": 0.7, "m": 10, "delta": 0.1}
+
+
+def test_serve_rejects_bad_arguments_with_one_line_and_nonzero_exit(tmp_path):
+    cases = [
+        ["--curriculum", "x", "--teacher", "nope"],
+        ["--curriculum", "x", "--teacher", "adr", "--ek", "none"],
+        ["--curriculum", "x", "--teacher", "adr", "--hp", "p_b=3"],
+        ["--curriculum", "x", "--hp", "novalue"],
+        ["--listen", "nonsense"],
+    ]
+    for extra in cases:
+        out = tma("teacher", "serve", "--state-dir", str(tmp_path), *extra, timeout=30)
+        assert out.returncode != 0, extra
+        lines = out.stderr.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith("tma teacher serve: "), out.stderr
+
+
+def test_demo_runs_daemon_and_students_and_writes_a_summary(tmp_path):
+    out = tma("demo", "--episodes", "1500", "--runs-dir", str(tmp_path), "--no-progress", timeout=180)
+    assert out.returncode == 0, out.stderr
+    (run_dir,) = tmp_path.glob("demo-*")
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert set(summary["percent_mastered"]) == {"adr", "random"}
+    assert summary["episodes_per_teacher"] == 1500
+    curves = summary["curves"]
+    assert all(curve[-1][0] == 1500 for curve in curves.values())
+    # ADR starting on the easy corner clearly outpaces uniform sampling on this student
+    assert summary["percent_mastered"]["adr"] > summary["percent_mastered"]["random"] + 10
+    assert (run_dir / "state" / "curricula" / "demo-adr").is_dir()
