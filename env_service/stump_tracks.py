@@ -102,7 +102,6 @@ class StumpTracksEnv(gym.Env):
         self._build()
         self.steps = 0
         self.episode_return = 0.0
-        self.done = False
         # One zero-action step settles contacts and yields the first observation, as in the
         # original; it is not counted towards the episode.
         self._physics_step([0.0] * self.body_spec.action_size)
@@ -139,7 +138,6 @@ class StumpTracksEnv(gym.Env):
             terminated = True
         truncated = not terminated and self.steps >= self.max_episode_steps
         self.episode_return += reward
-        self.done = terminated or truncated
         return obs, float(reward), terminated, truncated, self._info()
 
     def render(self):

@@ -12,11 +12,15 @@ PARAM_NAMES = ("stump_height", "obstacle_spacing")
 DEFAULT_TASK = {"stump_height": 0.0, "obstacle_spacing": 6.0}
 # Benchmark bounds (the env itself accepts any finite value).
 BOUNDS = {"stump_height": (0.0, 3.0), "obstacle_spacing": (0.0, 6.0)}
+# Episodic-return range used to scale returns to [0, 1] for teachers (REFERENCE.md).
+RETURN_RANGE = (-150.0, 350.0)
 
 
 def _as_float(name: str, value) -> float:
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (Real, np.floating, np.integer)):
-        raise ValueError(f"task parameter {name!r} must be a real number, got {type(value).__name__}")
+    real = isinstance(value, (Real, np.floating, np.integer))
+    if isinstance(value, (bool, np.bool_)) or not real:
+        raise ValueError(
+            f"task parameter {name!r} must be a real number, got {type(value).__name__}")
     value = float(value)
     if not math.isfinite(value):
         raise ValueError(f"task parameter {name!r} must be finite, got {value}")

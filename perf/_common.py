@@ -5,18 +5,21 @@ from __future__ import annotations
 import json
 import os
 import statistics
+import subprocess
 import sys
 import time
 import uuid
 from pathlib import Path
 from typing import Any, Iterable, Sequence
 
+from protocol.keys import Keys
 from teacher_service.launcher import DaemonProcess, free_tcp_port
 
 # Two cores: keep BLAS/OpenMP pools out of the way in every process we start.
 CHILD_THREAD_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 
 _CLK_TCK = os.sysconf("SC_CLK_TCK")
+ECHO_ROOT = "perfecho"  # key root of perf._echo_server (same key layout as the teacher's)
 
 
 def child_env() -> dict[str, str]:
@@ -51,6 +54,65 @@ def stop_daemon(daemon: DaemonProcess | None) -> None:
         daemon.kill()
         if daemon.process is not None and daemon.process.stdout is not None:
             daemon.process.stdout.close()
+
+
+def start_echo_server(namespace: str, log_path: Path, timeout: float = 30.0) -> tuple[subprocess.Popen, str]:
+    endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
+    cmd = [sys.executable, "-m", "perf._echo_server", "--listen", endpoint, "--namespace", namespace,
+           "--key", Keys(ECHO_ROOT).teacher_any("sample")]
+    with open(log_path, "ab") as log:
+        proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=log, env=child_env())
+    deadline = time.monotonic() + timeout
+    assert proc.stdout is not None
+    while True:
+        line = proc.stdout.readline().decode(errors="replace")
+        if "ready" in line:
+            return proc, endpoint
+        if proc.poll() is not None or time.monotonic() > deadline:
+            stop_process(proc)
+            raise RuntimeError(f"echo server did not become ready; see {log_path}")
+
+
+def stop_process(proc: subprocess.Popen | None, timeout: float = 10.0) -> None:
+    if proc is None:
+        return
+    try:
+        if proc.poll() is None:
+            proc.terminate()
+            try:
+                proc.wait(timeout)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+    finally:
+        for stream in (proc.stdin, proc.stdout):
+            if stream is not None:
+                try:
+                    stream.close()
+                except OSError:
+                    pass
+
+
+def raw_call(querier, payload: bytes) -> bytes:
+    for reply in querier.get(payload=payload):
+        if reply.ok is not None:
+            return reply.ok.payload.to_bytes()
+        raise RuntimeError(f"echo server replied an error: {reply.err.payload.to_bytes()[:200]!r}")
+    raise RuntimeError("echo server gave no reply")
+
+
+def wait_for_route(querier, payload: bytes, timeout: float = 20.0) -> None:
+    """Until the echo queryable is reachable (a get with no matching queryable returns nothing)."""
+    deadline = time.monotonic() + timeout
+    while True:
+        try:
+            if raw_call(querier, payload) == payload:
+                return
+        except RuntimeError:
+            pass
+        if time.monotonic() > deadline:
+            raise RuntimeError("the echo server's queryable never became reachable")
+        time.sleep(0.02)
 
 
 def percentile(sorted_values: Sequence[float], q: float) -> float:

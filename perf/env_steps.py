@@ -1,8 +1,8 @@
 """Random-action throughput of StumpTracksEnv on one core; prints one JSON object last.
 
 Usage: python -m perf.env_steps [--body classic_bipedal] [--steps 20000] [--seed 0]
-Resets (counted in the time) happen whenever an episode ends; the task is the test set's
-middle-of-the-grid style default (stump_height 1.0, obstacle_spacing 3.0) unless given.
+Actions are uniform in [-1, 1]; resets (timed too) happen whenever an episode ends. The task
+defaults to stump_height 1.0, obstacle_spacing 3.0 (a mid-range Stump Tracks task).
 """
 
 from __future__ import annotations

@@ -33,7 +33,6 @@ and p99 <= 1000 us.
 from __future__ import annotations
 
 import argparse
-import subprocess
 import sys
 import tempfile
 import time
@@ -43,72 +42,12 @@ from protocol.client import TeacherClient
 from protocol.keys import Keys
 from protocol.messages import SampleReply, SampleRequest, WireTask
 from protocol.session import SessionOptions, open_session
-from teacher_service.launcher import free_tcp_port
 
-from ._common import child_env, emit, process_cpu_s, start_daemon, stop_daemon, summarize_ns, unique_namespace
+from ._common import (ECHO_ROOT, emit, process_cpu_s, raw_call, start_daemon, start_echo_server, stop_daemon,
+                      stop_process, summarize_ns, unique_namespace, wait_for_route)
 
 TARGET_RATIO = 1.3
 TARGET_P99_US = 1000.0
-ECHO_ROOT = "perfecho"
-
-
-def start_echo_server(namespace: str, log_path: Path, timeout: float = 30.0) -> tuple[subprocess.Popen, str]:
-    endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
-    cmd = [sys.executable, "-m", "perf._echo_server", "--listen", endpoint, "--namespace", namespace,
-           "--key", Keys(ECHO_ROOT).teacher_any("sample")]
-    with open(log_path, "ab") as log:
-        proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=log, env=child_env())
-    deadline = time.monotonic() + timeout
-    assert proc.stdout is not None
-    while True:
-        line = proc.stdout.readline().decode(errors="replace")
-        if "ready" in line:
-            return proc, endpoint
-        if proc.poll() is not None or time.monotonic() > deadline:
-            stop_process(proc)
-            raise RuntimeError(f"echo server did not become ready; see {log_path}")
-
-
-def stop_process(proc: subprocess.Popen | None, timeout: float = 10.0) -> None:
-    if proc is None:
-        return
-    try:
-        if proc.poll() is None:
-            proc.terminate()
-            try:
-                proc.wait(timeout)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
-    finally:
-        for stream in (proc.stdin, proc.stdout):
-            if stream is not None:
-                try:
-                    stream.close()
-                except OSError:
-                    pass
-
-
-def raw_call(querier, payload: bytes) -> bytes:
-    for reply in querier.get(payload=payload):
-        if reply.ok is not None:
-            return reply.ok.payload.to_bytes()
-        raise RuntimeError(f"echo server replied an error: {reply.err.payload.to_bytes()[:200]!r}")
-    raise RuntimeError("echo server gave no reply")
-
-
-def wait_for_route(querier, payload: bytes, timeout: float = 20.0) -> None:
-    """Until the echo queryable is reachable (a get with no matching queryable returns nothing)."""
-    deadline = time.monotonic() + timeout
-    while True:
-        try:
-            if raw_call(querier, payload) == payload:
-                return
-        except RuntimeError:
-            pass
-        if time.monotonic() > deadline:
-            raise RuntimeError("the echo server's queryable never became reachable")
-        time.sleep(0.02)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -39,13 +39,17 @@ from pathlib import Path
 from typing import Any
 
 from protocol.client import TeacherClient
+from protocol.keys import Keys
+from protocol.messages import MAX_BATCH, SampleReply, SampleRequest, WireTask
+from protocol.session import SessionOptions, open_session
 
-from ._common import (child_env, emit, process_cpu_s, sleep_until_wall, start_daemon, stop_daemon,
-                      unique_namespace)
+from ._common import (ECHO_ROOT, child_env, emit, process_cpu_s, raw_call, sleep_until_wall, start_daemon,
+                      start_echo_server, stop_daemon, stop_process, unique_namespace, wait_for_route)
 
 TARGET_UNBATCHED = 5000
 TARGET_BATCHED = 25000
 MODES = ("unbatched", "batched")
+RAW_MODE = "raw"
 
 
 # ------------------------------------------------------------------------------------ episodes
@@ -89,10 +93,10 @@ def run_window(unit, start_wall: float, warmup_s: float, duration_s: float) -> d
 def worker_main(config: dict[str, Any]) -> int:
     """A client process: commands on stdin ("run <mode> <start> <warmup> <duration>", "exit"),
     one JSON line per command on stdout."""
-    from protocol.session import SessionOptions, open_session
-
-    session = open_session(SessionOptions(connect=[config["endpoint"]], namespace=config["namespace"]))
+    endpoints = [config["endpoint"]] + ([config["echo_endpoint"]] if config.get("echo_endpoint") else [])
+    session = open_session(SessionOptions(connect=endpoints, namespace=config["namespace"]))
     clients: dict[str, TeacherClient] = {}
+    querier = None
     try:
         for mode in MODES:
             clients[mode] = TeacherClient(config["curriculum"], session=session,
@@ -102,18 +106,35 @@ def worker_main(config: dict[str, Any]) -> int:
         clients["unbatched"].wait_until_ready(30)
         for client in clients.values():
             client.create(teacher=config["teacher"], space=config["space"], seed=config["seed"])
+        if config.get("echo_endpoint"):
+            # Raw baseline: the same zenoh primitive (a querier) to perf._echo_server, payload of the
+            # size of the larger of a SampleRequest and a one-task SampleReply, echoed back unchanged.
+            client_id = clients["unbatched"].client_id
+            size = max(len(SampleRequest(client_id, 10**6, 1).encode()),
+                       len(SampleReply([WireTask(10**6, [0.123456789] * 2)]).encode()))
+            payload = bytes(size)
+            querier = session.declare_querier(Keys(ECHO_ROOT).teacher(config["curriculum"], "sample"), timeout=10.0)
+            wait_for_route(querier, payload)
         print(json.dumps({"ready": True, "curriculum": config["curriculum"]}), flush=True)
         for line in sys.stdin:
             parts = line.split()
             if not parts or parts[0] == "exit":
                 break
             _, mode, start, warmup, duration = parts
-            client = clients[mode]
-            unit = (lambda c=client: unbatched_episode(c)) if mode == "unbatched" else \
-                (lambda c=client: batched_episodes(c, config["batch"]))
+            if mode == RAW_MODE:
+                def unit() -> int:  # two raw round trips: the transport cost of one unbatched episode
+                    raw_call(querier, payload)
+                    raw_call(querier, payload)
+                    return 1
+            elif mode == "unbatched":
+                unit = lambda c=clients[mode]: unbatched_episode(c)  # noqa: E731
+            else:
+                unit = lambda c=clients[mode]: batched_episodes(c, config["batch"])  # noqa: E731
             result = run_window(unit, float(start), float(warmup), float(duration))
             print(json.dumps({"mode": mode, **result}), flush=True)
     finally:
+        if querier is not None:
+            querier.undeclare()
         for client in clients.values():
             client.close(flush=False)
         session.close()
@@ -184,12 +205,15 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument("--teacher", default="random")
     parser.add_argument("--space", default="stump_tracks")
     parser.add_argument("--modes", default=",".join(MODES), help="comma-separated subset of unbatched,batched")
+    parser.add_argument("--raw-baseline", action="store_true",
+                        help="also measure the same client processes doing raw zenoh echo round trips (2 per "
+                             "'episode') against perf._echo_server: the transport's ceiling on this machine")
     parser.add_argument("--keep-dir", action="store_true", help="keep the temporary directory (logs, state)")
     parser.add_argument("--worker", default=None, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.worker is None:
-        if args.clients < 1 or args.batch < 1 or args.duration <= 0 or args.warmup < 0:
-            parser.error("--clients, --batch and --duration must be positive, --warmup >= 0")
+        if args.clients < 1 or not 1 <= args.batch <= MAX_BATCH or args.duration <= 0 or args.warmup < 0:
+            parser.error(f"--clients and --duration must be positive, --batch in [1, {MAX_BATCH}], --warmup >= 0")
         args.modes = [m for m in args.modes.split(",") if m]
         if not args.modes or any(m not in MODES for m in args.modes):
             parser.error(f"--modes must be a subset of {','.join(MODES)}")
@@ -198,14 +222,15 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
 
 def measure(endpoint: str, namespace: str, daemon_pid: int, clients: int, batch: int, duration: float,
             warmup: float, shared: bool, teacher: str, space: str, modes: list[str], workdir: Path,
-            log=print) -> dict[str, Any]:
+            echo_endpoint: str | None = None, echo_pid: int | None = None, log=print) -> dict[str, Any]:
     """Start the client processes, run every mode, verify counts with the daemon; returns the numbers."""
     workers: list[Worker] = []
     curricula = ["tp-shared"] if shared else [f"tp-{i}" for i in range(clients)]
     try:
         for i in range(clients):
             config = {"endpoint": endpoint, "namespace": namespace, "curriculum": curricula[0 if shared else i],
-                      "batch": batch, "teacher": teacher, "space": space, "seed": i if not shared else 0}
+                      "batch": batch, "teacher": teacher, "space": space, "seed": i if not shared else 0,
+                      "echo_endpoint": echo_endpoint}
             workers.append(Worker(i, config, workdir / f"client-{i}.log"))
         t0 = time.monotonic()
         for w in workers:
@@ -215,41 +240,47 @@ def measure(endpoint: str, namespace: str, daemon_pid: int, clients: int, batch:
         per_mode: dict[str, dict[str, Any]] = {}
         acked: dict[str, int] = {c: 0 for c in curricula}
         for mode in modes:
+            server_pid = echo_pid if mode == RAW_MODE else daemon_pid
             start = time.time() + 0.3
             for w in workers:
                 w.send(f"run {mode} {start!r} {warmup!r} {duration!r}")
-            cpu_before, wall_before = process_cpu_s(daemon_pid), time.time()
+            cpu_before, wall_before = process_cpu_s(server_pid), time.time()
             results = [w.read() for w in workers]
-            cpu_after, wall_after = process_cpu_s(daemon_pid), time.time()
+            cpu_after, wall_after = process_cpu_s(server_pid), time.time()
             window_start = results[0]["window_start"]
             wall = max(r["finish"] for r in results) - window_start
             total = sum(r["episodes"] for r in results)
             for w, r in zip(workers, results):
-                acked[w.config["curriculum"]] += r["episodes"] + r["warmup_episodes"]
+                if mode != RAW_MODE:
+                    acked[w.config["curriculum"]] += r["episodes"] + r["warmup_episodes"]
             per_client = [r["episodes"] for r in results]
             per_mode[mode] = {
                 "episodes": total, "wall_s": wall, "episodes_per_s": total / wall,
                 "per_client_min": min(per_client), "per_client_max": max(per_client),
-                "daemon_cpu_cores": (cpu_after - cpu_before) / max(1e-9, wall_after - wall_before),
                 "clients_cpu_cores": sum(r["cpu_s"] for r in results) / wall,
                 "round_trips_per_s": 2 * sum(r["units"] for r in results) / wall,
+                "server_cpu_cores": (cpu_after - cpu_before) / max(1e-9, wall_after - wall_before),
             }
             log(f"{mode:9s}: {total} episodes in {wall:.2f} s = {total / wall:,.0f} episodes/s "
                 f"({per_mode[mode]['round_trips_per_s']:,.0f} round trips/s); per client "
-                f"{min(per_client)}..{max(per_client)}; daemon CPU {per_mode[mode]['daemon_cpu_cores']:.2f} cores, "
+                f"{min(per_client)}..{max(per_client)}; {'echo server' if mode == RAW_MODE else 'daemon'} CPU "
+                f"{per_mode[mode]['server_cpu_cores']:.2f} cores, "
                 f"clients CPU {per_mode[mode]['clients_cpu_cores']:.2f} cores")
 
         # Verify with the daemon: every acknowledged episode counted once, nothing left pending.
         matches = []
-        with TeacherClient(curricula[0], connect=endpoint, namespace=namespace) as probe:
+        session = open_session(SessionOptions(connect=[endpoint], namespace=namespace))
+        try:
             for name in curricula:
-                probe.curriculum = name
-                stats = probe.stats()
-                ok = stats["episodes"] == acked[name] and stats["pending"] == 0 and stats["samples"] == acked[name]
+                with TeacherClient(name, session=session) as probe:
+                    stats = probe.stats()
+                    ok = stats["episodes"] == acked[name] and stats["pending"] == 0 and stats["samples"] == acked[name]
                 matches.append(ok)
                 if not ok or len(curricula) <= 8:
                     log(f"curriculum {name}: daemon episodes {stats['episodes']}, samples {stats['samples']}, "
                         f"pending {stats['pending']}; clients acknowledged {acked[name]} -> {'ok' if ok else 'MISMATCH'}")
+        finally:
+            session.close()
         return {"modes": per_mode, "counts_match": all(matches), "curricula": len(curricula)}
     finally:
         for w in workers:
@@ -263,35 +294,48 @@ def main(argv: list[str] | None = None) -> int:
 
     namespace = unique_namespace("tput")
     workdir = Path(tempfile.mkdtemp(prefix="tma-perf-tput-"))
-    daemon = None
+    daemon = echo = None
+    echo_endpoint = None
+    modes = list(args.modes)
     try:
         daemon = start_daemon(workdir / "state", namespace, workdir / "daemon.log", fsync=args.fsync)
         print(f"teacher daemon {daemon.endpoint} (fsync {args.fsync or 'never'}), namespace {namespace}")
+        if args.raw_baseline:
+            echo, echo_endpoint = start_echo_server(namespace, workdir / "echo.log")
+            modes.insert(0, RAW_MODE)
         out = measure(daemon.endpoint, namespace, daemon.process.pid, args.clients, args.batch, args.duration,
-                      args.warmup, args.shared_curriculum, args.teacher, args.space, args.modes, workdir)
+                      args.warmup, args.shared_curriculum, args.teacher, args.space, modes, workdir,
+                      echo_endpoint=echo_endpoint, echo_pid=echo.pid if echo is not None else None)
     finally:
+        stop_process(echo)
         stop_daemon(daemon)
         if not args.keep_dir:
             shutil.rmtree(workdir, ignore_errors=True)
 
-    modes = out["modes"]
+    measured = out["modes"]
 
     def get(mode: str, key: str, digits: int = 1):
-        return round(modes[mode][key], digits) if mode in modes else None
+        return round(measured[mode][key], digits) if mode in measured else None
 
-    emit({
+    result = {
         "episodes_per_s_unbatched": get("unbatched", "episodes_per_s"),
         "episodes_per_s_batched": get("batched", "episodes_per_s"),
         "clients": args.clients, "batch": args.batch, "duration_s": args.duration,
         "counts_match": out["counts_match"],
         "target_unbatched": TARGET_UNBATCHED, "target_batched": TARGET_BATCHED,
         "shared_curriculum": args.shared_curriculum, "fsync": args.fsync or "never", "warmup_s": args.warmup,
-        "daemon_cpu_cores_unbatched": get("unbatched", "daemon_cpu_cores", 2),
-        "daemon_cpu_cores_batched": get("batched", "daemon_cpu_cores", 2),
+        "daemon_cpu_cores_unbatched": get("unbatched", "server_cpu_cores", 2),
+        "daemon_cpu_cores_batched": get("batched", "server_cpu_cores", 2),
         "clients_cpu_cores_unbatched": get("unbatched", "clients_cpu_cores", 2),
         "clients_cpu_cores_batched": get("batched", "clients_cpu_cores", 2),
         "round_trips_per_s_unbatched": get("unbatched", "round_trips_per_s"),
-    })
+    }
+    if RAW_MODE in measured:
+        result.update({"raw_episode_equiv_per_s": get(RAW_MODE, "episodes_per_s"),
+                       "raw_round_trips_per_s": get(RAW_MODE, "round_trips_per_s"),
+                       "echo_cpu_cores_raw": get(RAW_MODE, "server_cpu_cores", 2),
+                       "clients_cpu_cores_raw": get(RAW_MODE, "clients_cpu_cores", 2)})
+    emit(result)
     return 0
 
 

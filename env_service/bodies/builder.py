@@ -100,10 +100,6 @@ class Walker:
     def joint_angles(self) -> list[float]:
         return [pb.angle - pa.angle for pa, pb in self._motor_bodies]
 
-    def shapes(self):
-        for body in self.bodies.values():
-            yield from body.shapes
-
 
 def _mixed_friction(box2d_friction: float) -> float:
     # pymunk multiplies the two coefficients; Box2D takes sqrt(f1 * f2). Pick the part's

@@ -256,7 +256,8 @@ def get_body(name: str) -> BodySpec:
     try:
         factory = BODIES[name]
     except (KeyError, TypeError):
-        raise ValueError(f"unknown body {name!r}; known bodies: {', '.join(sorted(BODIES))}") from None
+        known = ", ".join(sorted(BODIES))
+        raise ValueError(f"unknown body {name!r}; known bodies: {known}") from None
     spec = factory()
     spec.validate()
     return spec

@@ -107,9 +107,11 @@ class BodySpec:
         seen = {names[0]}
         for j in self.joints:
             if j.parent not in seen:
-                raise ValueError(f"{self.name}: joint {j.name!r} parent {j.parent!r} not placed yet")
+                raise ValueError(
+                    f"{self.name}: joint {j.name!r} parent {j.parent!r} not placed yet")
             if j.child in seen or j.child not in names:
-                raise ValueError(f"{self.name}: joint {j.name!r} child {j.child!r} invalid or reused")
+                raise ValueError(
+                    f"{self.name}: joint {j.name!r} child {j.child!r} invalid or reused")
             if j.limits is not None and not j.limits[0] <= j.init_angle <= j.limits[1]:
                 raise ValueError(f"{self.name}: joint {j.name!r} starts outside its limits")
             if j.contact_part is not None and not self.part(j.contact_part).contact_sensor:
@@ -126,7 +128,3 @@ def box(width: float, height: float, cx: float = 0.0, cy: float = 0.0) -> Polygo
     w, h = width / 2, height / 2
     return ((cx - w, cy - h), (cx + w, cy - h), (cx + w, cy + h), (cx - w, cy + h))
 
-
-def scaled(points, factor: float) -> Polygon:
-    """Scale pixel-unit points to metres (divide by the original SCALE, or any factor)."""
-    return tuple((x / factor, y / factor) for x, y in points)
