@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import statistics
 import subprocess
 import sys
@@ -113,6 +114,14 @@ def wait_for_route(querier, payload: bytes, timeout: float = 20.0) -> None:
         if time.monotonic() > deadline:
             raise RuntimeError("the echo server's queryable never became reachable")
         time.sleep(0.02)
+
+
+def cleanup_workdir(path: Path, keep: bool, failed: bool) -> None:
+    """Remove a run's temporary directory, unless asked to keep it or the run failed (its logs explain why)."""
+    if keep or failed:
+        print(f"{'run failed; ' if failed else ''}logs and state kept in {path}", file=sys.stderr)
+        return
+    shutil.rmtree(path, ignore_errors=True)
 
 
 def percentile(sorted_values: Sequence[float], q: float) -> float:

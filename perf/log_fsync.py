@@ -48,7 +48,8 @@ def realistic_event(i: int) -> dict:
     if i % 2 == 0:
         return {"op": "sample", "client": CLIENT_ID, "seq": seq, "n": 1}
     return {"op": "report", "client": CLIENT_ID, "seq": seq,
-            "reports": [{"task_id": task_id, "return": 187.34159265 + i % 7, "success": None, "length": 1600 + i % 400}]}
+            "reports": [{"task_id": task_id, "return": 187.34159265 + i % 7, "success": None,
+                         "length": 1600 + i % 400}]}
 
 
 def store_append_ns(directory: Path, policy: str, n: int, offset: int) -> tuple[list[int], float]:

@@ -43,8 +43,8 @@ from protocol.keys import Keys
 from protocol.messages import SampleReply, SampleRequest, WireTask
 from protocol.session import SessionOptions, open_session
 
-from ._common import (ECHO_ROOT, emit, process_cpu_s, raw_call, start_daemon, start_echo_server, stop_daemon,
-                      stop_process, summarize_ns, unique_namespace, wait_for_route)
+from ._common import (ECHO_ROOT, cleanup_workdir, emit, process_cpu_s, raw_call, start_daemon, start_echo_server,
+                      stop_daemon, stop_process, summarize_ns, unique_namespace, wait_for_route)
 
 TARGET_RATIO = 1.3
 TARGET_P99_US = 1000.0
@@ -160,7 +160,8 @@ def main(argv: list[str] | None = None) -> int:
             return round(cpu[kind][who] / max(1, cpu[kind]["calls"]) * 1e6, 1)
 
         print(f"teacher daemon {daemon.endpoint}, echo server {echo_endpoint}, namespace {namespace}")
-        print(f"payloads: SampleRequest {request_bytes} B, SampleReply {reply_bytes} B, raw echo {echo_bytes} B each way")
+        print(f"payloads: SampleRequest {request_bytes} B, SampleReply {reply_bytes} B, "
+              f"raw echo {echo_bytes} B each way")
         print(f"sample_task  : {s}")
         print(f"report (b=1) : {rep}")
         print(f"raw echo     : {r}")
@@ -197,15 +198,9 @@ def main(argv: list[str] | None = None) -> int:
         finally:
             stop_process(echo)
             stop_daemon(daemon)
-            if not args.keep_dir:
-                _rmtree(workdir)
+            cleanup_workdir(workdir, args.keep_dir, failed=sys.exc_info()[0] is not None)
     emit(result)
     return 0
-
-
-def _rmtree(path: Path) -> None:
-    import shutil
-    shutil.rmtree(path, ignore_errors=True)
 
 
 if __name__ == "__main__":

@@ -23,6 +23,11 @@ for each curriculum's stats: ``counts_match`` is true when the daemon counted ex
 episodes the clients had acknowledged (warm-up included) and no task is left pending.  The daemon's
 CPU use during each window (from /proc) shows whether it is the bottleneck (1.0 = one full core).
 
+``--raw-baseline`` adds a first window in which the same client processes do two raw zenoh round
+trips per "episode" (a ``declare_querier`` to ``perf._echo_server``, which replies the payload
+unchanged; payload = max(SampleRequest, one-task SampleReply) bytes): the transport's ceiling for
+unbatched episodes on this machine with K client processes (``raw_episode_equiv_per_s``).
+
 The last stdout line is one JSON object (targets: 5000 episodes/s unbatched, 25000 batched).
 """
 
@@ -30,7 +35,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import shutil
 import subprocess
 import sys
 import tempfile
@@ -43,8 +47,8 @@ from protocol.keys import Keys
 from protocol.messages import MAX_BATCH, SampleReply, SampleRequest, WireTask
 from protocol.session import SessionOptions, open_session
 
-from ._common import (ECHO_ROOT, child_env, emit, process_cpu_s, raw_call, sleep_until_wall, start_daemon,
-                      start_echo_server, stop_daemon, stop_process, unique_namespace, wait_for_route)
+from ._common import (ECHO_ROOT, child_env, cleanup_workdir, emit, process_cpu_s, raw_call, sleep_until_wall,
+                      start_daemon, start_echo_server, stop_daemon, stop_process, unique_namespace, wait_for_route)
 
 TARGET_UNBATCHED = 5000
 TARGET_BATCHED = 25000
@@ -148,9 +152,9 @@ class Worker:
         self.index = index
         self.config = config
         with open(log_path, "ab") as log:
-            self.proc = subprocess.Popen([sys.executable, "-m", "perf.teacher_throughput", "--worker", json.dumps(config)],
-                                         stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=log, env=child_env(),
-                                         text=True, bufsize=1)
+            cmd = [sys.executable, "-m", "perf.teacher_throughput", "--worker", json.dumps(config)]
+            self.proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=log,
+                                         env=child_env(), text=True, bufsize=1)
         self.log_path = log_path
 
     def read(self) -> dict[str, Any]:
@@ -278,7 +282,8 @@ def measure(endpoint: str, namespace: str, daemon_pid: int, clients: int, batch:
                 matches.append(ok)
                 if not ok or len(curricula) <= 8:
                     log(f"curriculum {name}: daemon episodes {stats['episodes']}, samples {stats['samples']}, "
-                        f"pending {stats['pending']}; clients acknowledged {acked[name]} -> {'ok' if ok else 'MISMATCH'}")
+                        f"pending {stats['pending']}; clients acknowledged {acked[name]} -> "
+                        f"{'ok' if ok else 'MISMATCH'}")
         finally:
             session.close()
         return {"modes": per_mode, "counts_match": all(matches), "curricula": len(curricula)}
@@ -309,8 +314,7 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         stop_process(echo)
         stop_daemon(daemon)
-        if not args.keep_dir:
-            shutil.rmtree(workdir, ignore_errors=True)
+        cleanup_workdir(workdir, args.keep_dir, failed=sys.exc_info()[0] is not None)
 
     measured = out["modes"]
 

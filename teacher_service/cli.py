@@ -40,7 +40,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                        help="'never': acknowledged = written to the OS (survives process death); "
                             "'always': fsync before acknowledging (survives machine crashes)")
     serve.add_argument("--daemon-id", default=None)
-    serve.add_argument("--snapshot-every", type=int, default=20_000, help="events between snapshots")
+    serve.add_argument("--snapshot-every", type=int, default=5_000, help="events between snapshots")
+    serve.add_argument("--fit-workers", type=int, default=1,
+                       help="processes for teachers' model fits, off the request path (0: fit inline)")
     serve.add_argument("--monitor-interval", type=float, default=5.0, help="seconds between monitor messages")
     serve.add_argument("--curriculum", default=None, help="create this curriculum at start (if absent)")
     serve.add_argument("--teacher", default="random", help="teacher of --curriculum")
@@ -118,7 +120,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
                                  namespace=args.namespace)
         daemon = TeacherDaemon(options, None if args.ephemeral else args.state_dir, daemon_id=args.daemon_id,
                                fsync=args.fsync, snapshot_every=args.snapshot_every,
-                               monitor_interval_s=args.monitor_interval)
+                               monitor_interval_s=args.monitor_interval, fit_workers=args.fit_workers)
     except ValueError as exc:
         print(f"tma teacher serve: {exc}", file=sys.stderr)
         return 2

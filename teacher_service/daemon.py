@@ -12,10 +12,12 @@ so events are applied in exactly the order they are logged.
 from __future__ import annotations
 
 import logging
+import multiprocessing
 import os
 import threading
 import time
 import uuid
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any, Callable
 
@@ -69,10 +71,11 @@ class TeacherDaemon:
         daemon_id: str | None = None,
         root: str = "tma",
         fsync: str = "never",
-        snapshot_every: int = 20_000,
+        snapshot_every: int = 5_000,
         snapshot_interval_s: float = 60.0,
         monitor_interval_s: float = 5.0,
         monitor_samples: int = 10,
+        fit_workers: int = 1,
     ):
         self.options = session
         self.keys = Keys(root)
@@ -92,10 +95,16 @@ class TeacherDaemon:
         self._publishers: dict[str, Any] = {}
         self._background: threading.Thread | None = None
         self.started_at = time.time()
+        # Teachers' model fits (GMM refits) run here, off the request path; 0 runs them inline.
+        self.fit_workers = fit_workers
+        self._fit_pool: ProcessPoolExecutor | None = None
 
     # ------------------------------------------------------------------------------ lifecycle
 
     def start(self) -> "TeacherDaemon":
+        if self.fit_workers > 0:
+            self._fit_pool = ProcessPoolExecutor(self.fit_workers, mp_context=multiprocessing.get_context("spawn"))
+            self._fit_pool.submit(_warm_up_fit_worker)  # import sklearn now, not at the first refit
         self._restore()
         self._session = open_session(self.options)
         s, k = self._session, self.keys
@@ -137,6 +146,9 @@ class TeacherDaemon:
         if self._session is not None:
             self._session.close()
             self._session = None
+        if self._fit_pool is not None:
+            self._fit_pool.shutdown(wait=False, cancel_futures=True)
+            self._fit_pool = None
         log.info("daemon %s stopped", self.daemon_id)
 
     def __enter__(self) -> "TeacherDaemon":
@@ -157,7 +169,7 @@ class TeacherDaemon:
         for name in self.store.existing():
             store = self.store.curriculum(name)
             try:
-                curriculum = Curriculum(name, CreateSpec.from_wire(store.read_config()))
+                curriculum = self._build(name, CreateSpec.from_wire(store.read_config()))
                 state, events = store.load()
                 if state is not None:
                     curriculum.load_state_dict(state)
@@ -252,7 +264,7 @@ class TeacherDaemon:
 
     def _create(self, name: str, spec: CreateSpec, exist_ok: bool) -> bytes:
         try:
-            curriculum = Curriculum(name, spec)
+            curriculum = self._build(name, spec)
         except CurriculumConfigError as exc:
             raise (UnknownTeacher if exc.unknown_teacher else InvalidConfig)(str(exc)) from None
         existing = self.curricula.get(name)
@@ -282,6 +294,12 @@ class TeacherDaemon:
                 return False
             self._create(name, spec, exist_ok=True)
             return True
+
+    def _build(self, name: str, spec: CreateSpec) -> Curriculum:
+        curriculum = Curriculum(name, spec)
+        if self._fit_pool is not None:
+            curriculum.teacher.fit_executor = self._fit_pool
+        return curriculum
 
     def _on_info(self, query: zenoh.Query, payload: bytes) -> bytes:
         decode_info_request(payload)
@@ -346,3 +364,7 @@ class TeacherDaemon:
             if publisher is None:
                 publisher = self._publishers[name] = session.declare_publisher(self.keys.teacher(name, "monitor"))
             publisher.put(payload)
+
+
+def _warm_up_fit_worker() -> None:
+    from .teachers import gmm  # noqa: F401  (imports scikit-learn in the worker)

@@ -1,12 +1,7 @@
-"""ALP-GMM (Portelas et al. 2019) as described in REFERENCE.md, and the GMM pieces Covar-GMM shares.
+"""ALP-GMM (Portelas et al. 2019) as described in REFERENCE.md.
 
 This module owns:
 
-* :func:`fit_gmm_by_aic`: full-covariance GaussianMixtures for k = 2..max_k on a data matrix, the
-  lowest-AIC one kept.  A pure function of (data, max_k, seed) returning plain parameters
-  (:class:`GMMFit`), so it can run anywhere (off the request path, in another process);
-* :class:`GaussianTaskSampler`: draws tasks from one Gaussian of a fit, keeping the task dimensions;
-* :func:`proportional_choice`: an index drawn proportionally to non-negative weights;
 * :class:`NearestNeighbourIndex`: exact 1-NN over an append-only point set (the logarithmic method);
 * :class:`ALPGMM`, the teacher.
 
@@ -25,112 +20,24 @@ Choices where the description leaves room, documented here:
   between trees and the buffer the more recent point wins);
 * k runs over 2..max_k inclusive (the original code stops at max_k - 1); AIC ties keep the smaller k;
 * one fit seed is drawn from ``self.rng`` per refit and used for every k;
+* a batch's mixture is used ``fit_lag`` episodes after the batch closes (see ``gmm``: this keeps the
+  fit off the daemon's request path deterministically; ``fit_lag=0`` is the original timing);
 * a Gaussian is sampled on its task-dimension marginal (mean and covariance block), which is the
   same distribution as sampling the full Gaussian and dropping the ALP dimension.
 """
 
 from __future__ import annotations
 
-import warnings
-from dataclasses import dataclass
 from typing import Any, Mapping
 
 import numpy as np
 from scipy.spatial import cKDTree
-from sklearn.exceptions import ConvergenceWarning
-from sklearn.mixture import GaussianMixture
-from threadpoolctl import threadpool_limits
 
-from ..knowledge import ALL_LEVELS, KnowledgeLevel
-from .base import Hyperparameter, HyperparameterError, Teacher
+from ..knowledge import ALL_LEVELS
+from .base import Hyperparameter
+from .gmm import GMMFit, GMMTeacher, fit_gmm_by_aic, proportional_choice
 
-_FIT_SEED_LIMIT = 2**31 - 1
-
-
-# --- shared GMM helpers -------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class GMMFit:
-    """The parameters of a fitted Gaussian mixture (float64 arrays) and its AIC."""
-
-    weights: np.ndarray  # (k,)
-    means: np.ndarray  # (k, D)
-    covariances: np.ndarray  # (k, D, D)
-    aic: float
-
-    @property
-    def k(self) -> int:
-        return len(self.weights)
-
-    def to_state(self) -> dict[str, Any]:
-        return {"weights": self.weights.copy(), "means": self.means.copy(),
-                "covariances": self.covariances.copy(), "aic": self.aic}
-
-    @classmethod
-    def from_state(cls, state: Mapping[str, Any]) -> "GMMFit":
-        return cls(np.array(state["weights"], dtype=np.float64), np.array(state["means"], dtype=np.float64),
-                   np.array(state["covariances"], dtype=np.float64), float(state["aic"]))
-
-    def describe(self) -> dict[str, Any]:
-        return {"k": self.k, "aic": float(self.aic), "weights": self.weights.tolist(),
-                "means": self.means.tolist(), "covariances": self.covariances.tolist()}
-
-
-def fit_gmm_by_aic(data: np.ndarray, max_k: int, seed: int) -> GMMFit:
-    """Fit full-covariance GMMs with k = 2..max_k components on ``data`` and keep the lowest AIC.
-
-    Deterministic for given (data, max_k, seed): every fit uses ``random_state=seed`` and BLAS /
-    OpenMP are capped to one thread (small fits are overhead-bound and oversubscribe otherwise).
-    Values of k above the number of rows are skipped.
-    """
-    data = np.asarray(data, dtype=np.float64)
-    if data.ndim != 2 or len(data) < 2:
-        raise ValueError(f"need a 2-D data matrix with at least 2 rows, got shape {data.shape}")
-    best: GaussianMixture | None = None
-    best_aic = np.inf
-    with threadpool_limits(limits=1), warnings.catch_warnings():
-        # Degenerate batches (many identical tasks) make k-means find fewer distinct clusters than k;
-        # the fit is still usable (reg_covar keeps covariances positive definite).
-        warnings.simplefilter("ignore", ConvergenceWarning)
-        for k in range(2, min(max_k, len(data)) + 1):
-            gmm = GaussianMixture(n_components=k, covariance_type="full", random_state=seed).fit(data)
-            aic = float(gmm.aic(data))
-            if best is None or aic < best_aic:
-                best, best_aic = gmm, aic
-    assert best is not None
-    return GMMFit(best.weights_.astype(np.float64), best.means_.astype(np.float64),
-                  best.covariances_.astype(np.float64), best_aic)
-
-
-def _sqrt_factor(cov: np.ndarray) -> np.ndarray:
-    """A matrix L with L @ L.T == cov (Cholesky; eigen-decomposition if cov is only semi-definite)."""
-    try:
-        return np.linalg.cholesky(cov)
-    except np.linalg.LinAlgError:
-        values, vectors = np.linalg.eigh(cov)
-        return vectors * np.sqrt(np.clip(values, 0.0, None))
-
-
-class GaussianTaskSampler:
-    """Draws the first ``ndim`` coordinates of a fit's Gaussians (factors computed once per fit)."""
-
-    def __init__(self, fit: GMMFit, ndim: int):
-        self.means = fit.means[:, :ndim].copy()
-        self.factors = np.stack([_sqrt_factor(c[:ndim, :ndim]) for c in fit.covariances])
-
-    def sample(self, index: int, rng: np.random.Generator) -> np.ndarray:
-        return self.means[index] + self.factors[index] @ rng.standard_normal(self.means.shape[1])
-
-
-def proportional_choice(weights: np.ndarray, rng: np.random.Generator) -> int:
-    """An index drawn with probability proportional to ``max(0, weights)``; uniform if they sum to 0."""
-    w = np.maximum(np.asarray(weights, dtype=np.float64), 0.0)
-    cdf = np.cumsum(w)
-    if not cdf[-1] > 0.0:  # also catches NaN
-        return int(rng.integers(len(w)))
-    # side="right" never lands on a zero-weight entry.
-    return int(min(np.searchsorted(cdf, rng.random() * cdf[-1], side="right"), len(w) - 1))
+__all__ = ["ALPGMM", "GMMFit", "NearestNeighbourIndex", "fit_gmm_by_aic", "proportional_choice"]
 
 
 # --- nearest neighbour over the whole history ---------------------------------------------------
@@ -260,7 +167,7 @@ class NearestNeighbourIndex:
 # --- the teacher --------------------------------------------------------------------------------
 
 
-class ALPGMM(Teacher):
+class ALPGMM(GMMTeacher):
     name = "alp_gmm"
     summary = "GMMs over (task, absolute learning progress); samples Gaussians with high ALP."
     levels = ALL_LEVELS
@@ -268,32 +175,18 @@ class ALPGMM(Teacher):
         Hyperparameter("n", int, 150, 10, 1_000_000, doc="episodes between GMM fits (and bootstrap length)"),
         Hyperparameter("max_k", int, 10, 2, 100, doc="largest number of Gaussians tried (k = 2..max_k)"),
         Hyperparameter("r_p", float, 0.05, 0.0, 1.0, doc="probability of a uniform random task"),
+        *GMMTeacher.common_hyperparameters,
     )
 
-    @classmethod
-    def check_hyperparameters(cls, values: dict[str, Any]) -> None:
-        if values["max_k"] > values["n"]:
-            raise HyperparameterError(f"max_k ({values['max_k']}) must not exceed n ({values['n']})")
-
     def __init__(self, space, knowledge, seed, **hyperparameters):
-        super().__init__(space, knowledge, seed, **hyperparameters)
-        self.bootstrap_from_initial = knowledge.level is KnowledgeLevel.HIGH
-        self.episodes = 0
-        self.n_fits = 0
         self._index = NearestNeighbourIndex(space.ndim)
         self._returns: list[float] = []  # latest return of each distinct task, by index position
         self._task_ids: dict[bytes, int] = {}
         self._window: list[np.ndarray] = []  # [task..., ALP] rows since the last fit
-        self._set_fit(None)
+        super().__init__(space, knowledge, seed, **hyperparameters)
 
-    def _set_fit(self, fit: GMMFit | None) -> None:
-        self.gmm = fit
-        if fit is None:
-            self._sampler = None
-            self._gaussian_alps = None
-        else:
-            self._sampler = GaussianTaskSampler(fit, self.space.ndim)
-            self._gaussian_alps = fit.means[:, -1].copy()
+    def gaussian_weights(self, fit: GMMFit) -> np.ndarray:
+        return fit.means[:, -1].copy()  # each Gaussian's mean ALP
 
     def _as_task(self, task: np.ndarray) -> np.ndarray:
         # "+ 0.0" turns -0.0 into 0.0 so equal tasks have equal bytes.
@@ -319,68 +212,34 @@ class ALPGMM(Teacher):
         x = self._as_task(task)
         alp = self._record_episode(x, float(episodic_return))
         self._window.append(np.append(x, alp))
-        self.episodes += 1
-        if self.episodes % self.hp["n"] == 0:
-            data = np.array(self._window[-self.hp["n"]:])
-            self._window.clear()
-            self._set_fit(fit_gmm_by_aic(data, self.hp["max_k"], self._draw_fit_seed()))
-            self.n_fits += 1
+        self._episode_done(self._close_window)
 
-    def _draw_fit_seed(self) -> int:
-        return int(self.rng.integers(_FIT_SEED_LIMIT))
-
-    def _bootstrap_sample(self, rng: np.random.Generator) -> np.ndarray:
-        if self.bootstrap_from_initial:
-            return self.knowledge.initial.sample(rng, self.space)
-        return self.space.uniform(rng)
-
-    def _gmm_sample(self, rng: np.random.Generator) -> np.ndarray:
-        index = proportional_choice(self._gaussian_alps, rng)
-        return self.space.clip(self._sampler.sample(index, rng))
-
-    def sample_task(self) -> np.ndarray:
-        if self.gmm is None:
-            return self._bootstrap_sample(self.rng)
-        if self.rng.random() < self.hp["r_p"]:
-            return self.space.uniform(self.rng)
-        return self._gmm_sample(self.rng)
-
-    def non_exploratory_sample(self, rng: np.random.Generator) -> np.ndarray:
-        if self.gmm is None:
-            return self._bootstrap_sample(rng)
-        return self._gmm_sample(rng)
+    def _close_window(self) -> np.ndarray:
+        data = np.array(self._window[-self.hp["n"]:])
+        self._window.clear()
+        return data
 
     def _state(self) -> dict[str, Any]:
         ndim = self.space.ndim
         return {
-            "episodes": self.episodes,
-            "n_fits": self.n_fits,
+            **self._gmm_state(),
             "tasks": self._index.points.copy(),
             "returns": np.array(self._returns, dtype=np.float64),
             "window": np.array(self._window, dtype=np.float64).reshape(-1, ndim + 1),
-            "gmm": None if self.gmm is None else self.gmm.to_state(),
         }
 
     def _load_state(self, state: Mapping[str, Any]) -> None:
         ndim = self.space.ndim
-        self.episodes = int(state["episodes"])
-        self.n_fits = int(state["n_fits"])
         tasks = np.array(state["tasks"], dtype=np.float64).reshape(-1, ndim)
         self._index = NearestNeighbourIndex.from_points(tasks, ndim)
         self._returns = np.asarray(state["returns"], dtype=np.float64).tolist()
         self._task_ids = {row.tobytes(): i for i, row in enumerate(tasks)}
         self._window = [row.copy() for row in np.array(state["window"], dtype=np.float64).reshape(-1, ndim + 1)]
-        self._set_fit(None if state["gmm"] is None else GMMFit.from_state(state["gmm"]))
+        self._load_gmm_state(state)
 
     def describe(self) -> dict[str, Any]:
-        info: dict[str, Any] = {
-            "episodes": self.episodes,
-            "bootstrapping": self.gmm is None,
-            "n_fits": self.n_fits,
-            "distinct_tasks": len(self._index),
-            "dims": list(self.space.names) + ["alp"],
-            "gmm": None,
-        }
+        info = self._gmm_describe(list(self.space.names) + ["alp"])
+        info["distinct_tasks"] = len(self._index)
         if self.gmm is not None:
-            info["gmm"] = {**self.gmm.describe(), "alp": self._gaussian_alps.tolist()}
+            info["gmm"] = {**self.gmm.describe(), "alp": self._weights.tolist()}
         return info

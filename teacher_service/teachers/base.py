@@ -8,8 +8,9 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
+from concurrent.futures import Future
 from dataclasses import dataclass
-from typing import Any, ClassVar, Mapping
+from typing import Any, Callable, ClassVar, Mapping
 
 import numpy as np
 
@@ -56,12 +57,28 @@ class Hyperparameter:
                 "low": self.low, "high": self.high, "doc": self.doc}
 
 
+class InlineExecutor:
+    """Runs a submitted function at once: the default ``fit_executor`` of every teacher."""
+
+    def submit(self, fn: Callable[..., Any], *args: Any) -> Future:
+        future: Future = Future()
+        try:
+            future.set_result(fn(*args))
+        except Exception as exc:  # delivered by future.result(), as a pool would
+            future.set_exception(exc)
+        return future
+
+
 class Teacher(ABC):
     """A curriculum algorithm over a bounded task space.
 
     Subclasses declare ``name``, ``hyperparameters`` and the expert-knowledge ``levels`` they can run
     at, and receive validated hyperparameters as keyword arguments.  All randomness comes from
     ``self.rng``, seeded by the constructor, and is part of ``state_dict()``.
+
+    ``fit_executor`` is where a teacher may send expensive pure computations (model fits) to be
+    run off the caller's thread; the daemon replaces the inline default with a process pool.  A
+    teacher must stay deterministic whichever executor it is given.
     """
 
     name: ClassVar[str]
@@ -69,6 +86,7 @@ class Teacher(ABC):
     hyperparameters: ClassVar[tuple[Hyperparameter, ...]] = ()
     levels: ClassVar[frozenset[KnowledgeLevel]] = ALL_LEVELS
     needs_steps: ClassVar[bool] = False
+    fit_executor: Any = InlineExecutor()
 
     def __init__(self, space: TaskSpace, knowledge: ExpertKnowledge, seed: int, **hyperparameters: Any):
         self.space = space

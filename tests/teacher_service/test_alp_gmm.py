@@ -21,6 +21,7 @@ UNIT = TaskSpace(names=("x", "y"), low=(0.0, 0.0), high=(1.0, 1.0))
 
 def build(space=STUMPS, level="none", seed=7, **hp) -> ALPGMM:
     knowledge = ExpertKnowledge.build(space, level, np.random.default_rng(123))
+    hp.setdefault("fit_lag", 0)  # these tests check the original timing: a batch's fit is used at once
     return make_teacher("alp_gmm", space, knowledge, seed, hp)
 
 
@@ -48,7 +49,8 @@ def window_alps(teacher: ALPGMM) -> list[float]:
 
 
 def test_defaults_are_table_2_values():
-    assert build().hp == {"n": 150, "max_k": 10, "r_p": 0.05}
+    knowledge = ExpertKnowledge.build(STUMPS, "none", np.random.default_rng(0))
+    assert make_teacher("alp_gmm", STUMPS, knowledge, 0).hp == {"n": 150, "max_k": 10, "r_p": 0.05, "fit_lag": 50}
 
 
 @pytest.mark.parametrize("bad", [{"r_p": 1.5}, {"r_p": -0.1}, {"max_k": 1}, {"n": 12.5}, {"n": 5},

@@ -19,6 +19,7 @@ UNIT = TaskSpace(names=("x", "y"), low=(0.0, 0.0), high=(1.0, 1.0))
 
 def build(space=STUMPS, level="none", seed=7, **hp) -> CovarGMM:
     knowledge = ExpertKnowledge.build(space, level, np.random.default_rng(123))
+    hp.setdefault("fit_lag", 0)  # these tests check the original timing: a batch's fit is used at once
     return make_teacher("covar_gmm", space, knowledge, seed, hp)
 
 
@@ -56,7 +57,9 @@ def nearest_centre(samples: np.ndarray, centres: np.ndarray) -> np.ndarray:
 
 
 def test_defaults_are_table_2_values():
-    assert build().hp == {"n": 150, "max_k": 15, "r_p": 0.1, "absolute_lp": False}
+    knowledge = ExpertKnowledge.build(STUMPS, "none", np.random.default_rng(0))
+    assert make_teacher("covar_gmm", STUMPS, knowledge, 0).hp == {
+        "n": 150, "max_k": 15, "r_p": 0.1, "absolute_lp": False, "fit_lag": 50}
 
 
 @pytest.mark.parametrize("bad", [{"r_p": 2.0}, {"max_k": 1}, {"max_k": 101}, {"n": 1.5}, {"n": 0},

@@ -1,0 +1,88 @@
+"""Deferred GMM refits: installed after exactly fit_lag episodes, whatever executes the fit."""
+
+from __future__ import annotations
+
+import multiprocessing
+import time
+from concurrent.futures import ProcessPoolExecutor
+
+import numpy as np
+import pytest
+
+from teacher_service.knowledge import ExpertKnowledge
+from teacher_service.spaces import BUILTIN_SPACES
+from teacher_service.state import pack_state, state_digest, unpack_state
+from teacher_service.teachers import HyperparameterError, make_teacher
+
+SPACE = BUILTIN_SPACES["stump_tracks"]
+
+
+def build(name: str, seed: int = 3, **hp):
+    knowledge = ExpertKnowledge.build(SPACE, "low", np.random.default_rng(seed))
+    return make_teacher(name, SPACE, knowledge, seed, {"n": 40, "max_k": 4, **hp})
+
+
+def step(teacher, i: int) -> np.ndarray:
+    task = teacher.sample_task()
+    teacher.episodic_update(task, float(200 * np.sin(task[0] + i / 50.0)), False)
+    return task
+
+
+class SlowExecutor:
+    """Hands fits to a process pool and returns futures that are not done yet."""
+
+    def __init__(self, pool):
+        self.pool = pool
+
+    def submit(self, fn, *args):
+        return self.pool.submit(_slow_call, fn, *args)
+
+
+def _slow_call(fn, *args):
+    time.sleep(0.05)
+    return fn(*args)
+
+
+@pytest.mark.parametrize("name", ["alp_gmm", "covar_gmm"])
+def test_the_mixture_is_installed_exactly_fit_lag_episodes_after_the_batch(name):
+    teacher = build(name, fit_lag=7)
+    for i in range(40):
+        step(teacher, i)
+    assert teacher.gmm is None and teacher.describe()["fit_pending"]
+    for i in range(40, 46):
+        step(teacher, i)
+        assert teacher.gmm is None
+    step(teacher, 46)
+    assert teacher.gmm is not None and teacher.n_fits == 1 and not teacher.describe()["fit_pending"]
+
+
+@pytest.mark.parametrize("name", ["alp_gmm", "covar_gmm"])
+def test_runs_do_not_depend_on_where_or_how_fast_the_fit_runs(name):
+    inline = build(name, fit_lag=10)
+    inline_tasks = [step(inline, i) for i in range(300)]
+    pooled = build(name, fit_lag=10)
+    with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) as pool:
+        pooled.fit_executor = SlowExecutor(pool)
+        pooled_tasks = [step(pooled, i) for i in range(300)]
+    assert np.array_equal(np.array(inline_tasks), np.array(pooled_tasks))
+    assert state_digest(inline.state_dict()) == state_digest(pooled.state_dict())
+    assert inline.n_fits == 7
+
+
+@pytest.mark.parametrize("name", ["alp_gmm", "covar_gmm"])
+def test_a_snapshot_taken_while_a_fit_is_pending_continues_identically(name):
+    original = build(name, fit_lag=15)
+    for i in range(85):  # the second batch closed at 80; its fit is due at 95
+        step(original, i)
+    assert original.describe()["fit_pending"]
+    restored = build(name, fit_lag=15)
+    restored.load_state_dict(unpack_state(pack_state(original.state_dict())))
+    for i in range(85, 200):
+        assert np.array_equal(step(original, i), step(restored, i))
+    assert state_digest(original.state_dict()) == state_digest(restored.state_dict())
+
+
+@pytest.mark.parametrize("name", ["alp_gmm", "covar_gmm"])
+def test_fit_lag_must_be_shorter_than_a_batch(name):
+    with pytest.raises(HyperparameterError, match="fit_lag"):
+        build(name, fit_lag=40)
