@@ -220,6 +220,21 @@ class ControlRequest:
         return cls(op)
 
 
+# The hot messages (sample, report and their replies) first try a fast path that accepts only a
+# well-formed message; anything else falls through to the generic checks, which name the problem.
+
+def _is_name(value: Any) -> bool:
+    return type(value) is str and NAME_RE.match(value) is not None
+
+
+def _is_count(value: Any, low: int, high: int) -> bool:
+    return type(value) is int and low <= value <= high
+
+
+def _is_finite(value: Any) -> bool:
+    return (type(value) is float and math.isfinite(value)) or type(value) is int
+
+
 @dataclass(frozen=True)
 class SampleRequest:
     client: str
@@ -231,7 +246,11 @@ class SampleRequest:
 
     @classmethod
     def decode(cls, data: bytes) -> "SampleRequest":
-        f = _fields(unpack(data), "sample", {"client": _name, "seq": _int(), "n": _int(1, MAX_BATCH)})
+        obj = unpack(data)
+        if (len(obj) == 4 and _is_name(obj.get("client")) and _is_count(obj.get("seq"), 0, MAX_SEQ)
+                and _is_count(obj.get("n"), 1, MAX_BATCH)):
+            return cls(obj["client"], obj["seq"], obj["n"])
+        f = _fields(obj, "sample", {"client": _name, "seq": _int(), "n": _int(1, MAX_BATCH)})
         return cls(f["client"], f["seq"], f["n"])
 
 
@@ -256,8 +275,21 @@ class SampleReply:
 
     @classmethod
     def decode(cls, data: bytes) -> "SampleReply":
-        f = _fields(unpack(data), "sample_reply", {"tasks": _list(_wire_task, 1, MAX_BATCH)})
+        obj = unpack(data)
+        tasks = obj.get("tasks")
+        if len(obj) == 2 and type(tasks) is list and 1 <= len(tasks) <= MAX_BATCH:
+            fast = [WireTask(t["task_id"], t["params"]) for t in tasks if _is_wire_task(t)]
+            if len(fast) == len(tasks):
+                return cls(fast)
+        f = _fields(obj, "sample_reply", {"tasks": _list(_wire_task, 1, MAX_BATCH)})
         return cls(f["tasks"])
+
+
+def _is_wire_task(t: Any) -> bool:
+    if type(t) is not dict or len(t) != 2 or not _is_count(t.get("task_id"), 0, MAX_SEQ):
+        return False
+    params = t.get("params")
+    return type(params) is list and 1 <= len(params) <= MAX_DIMS and all(_is_finite(v) for v in params)
 
 
 @dataclass(frozen=True)
@@ -278,6 +310,20 @@ def _episode_report(value: Any, path: str) -> EpisodeReport:
     return EpisodeReport(f["task_id"], f["return"], f["success"], f["length"])
 
 
+def _fast_report(r: Any) -> EpisodeReport | None:
+    """The report if ``r`` is a well-formed report map, else None (the generic check explains why)."""
+    if type(r) is not dict or not 2 <= len(r) <= 4:
+        return None
+    task_id, ret = r.get("task_id"), r.get("return")
+    success, length = r.get("success"), r.get("length")
+    if (not _is_count(task_id, 0, MAX_SEQ) or not _is_finite(ret)
+            or not (success is None or type(success) is bool)
+            or not (length is None or _is_count(length, 0, 2**31 - 1))
+            or len(r) != 2 + ("success" in r) + ("length" in r)):
+        return None
+    return EpisodeReport(task_id, float(ret), success, length)
+
+
 @dataclass(frozen=True)
 class ReportRequest:
     client: str
@@ -290,8 +336,14 @@ class ReportRequest:
 
     @classmethod
     def decode(cls, data: bytes) -> "ReportRequest":
-        f = _fields(unpack(data), "report",
-                    {"client": _name, "seq": _int(), "reports": _list(_episode_report, 1, MAX_BATCH)})
+        obj = unpack(data)
+        reports = obj.get("reports")
+        if (len(obj) == 4 and _is_name(obj.get("client")) and _is_count(obj.get("seq"), 0, MAX_SEQ)
+                and type(reports) is list and 1 <= len(reports) <= MAX_BATCH):
+            fast = [_fast_report(r) for r in reports]
+            if None not in fast and len({r.task_id for r in fast}) == len(fast):
+                return cls(obj["client"], obj["seq"], fast)
+        f = _fields(obj, "report", {"client": _name, "seq": _int(), "reports": _list(_episode_report, 1, MAX_BATCH)})
         ids = [r.task_id for r in f["reports"]]
         if len(set(ids)) != len(ids):
             raise BadRequest("report: a batch names the same task_id twice")
@@ -310,7 +362,11 @@ class ReportReply:
 
     @classmethod
     def decode(cls, data: bytes) -> "ReportReply":
-        f = _fields(unpack(data), "report_reply", {"acked": _int(), "applied": _int(0, MAX_BATCH),
+        obj = unpack(data)
+        if (len(obj) == 4 and _is_count(obj.get("acked"), 0, MAX_SEQ) and _is_count(obj.get("applied"), 0, MAX_BATCH)
+                and type(obj.get("duplicate")) is bool):
+            return cls(obj["acked"], obj["applied"], obj["duplicate"])
+        f = _fields(obj, "report_reply", {"acked": _int(), "applied": _int(0, MAX_BATCH),
                                                    "duplicate": _bool})
         return cls(f["acked"], f["applied"], f["duplicate"])
 

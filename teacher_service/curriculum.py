@@ -143,7 +143,7 @@ class Curriculum:
             env_params = self.rugged(teacher_task) if self.rugged is not None else teacher_task
             task_id = self.next_task_id
             self.next_task_id += 1
-            params = [float(v) for v in env_params]
+            params = env_params.tolist()
             self.pending[task_id] = (teacher_task, params)
             tasks.append((task_id, params))
         record = self.clients.setdefault(client, _ClientRecord())

@@ -93,6 +93,7 @@ class TeacherDaemon:
         self._session: zenoh.Session | None = None
         self._declared: list[Any] = []
         self._publishers: dict[str, Any] = {}
+        self._names_by_key: dict[str, str] = {}
         self._background: threading.Thread | None = None
         self.started_at = time.time()
         # Teachers' model fits (GMM refits) run here, off the request path; 0 runs them inline.
@@ -199,7 +200,7 @@ class TeacherDaemon:
         return callback
 
     def _hosted(self, key: zenoh.KeyExpr) -> _Hosted:
-        name = self.keys.curriculum_of(str(key))
+        name = self._curriculum_name(str(key))
         hosted = self.curricula.get(name)
         if hosted is None:
             if name in self.faulted_on_restore:
@@ -208,6 +209,14 @@ class TeacherDaemon:
         if hosted.faulted is not None:
             raise InternalError(f"curriculum {name!r} is faulted: {hosted.faulted}")
         return hosted
+
+    def _curriculum_name(self, key: str) -> str:
+        name = self._names_by_key.get(key)
+        if name is None:
+            if len(self._names_by_key) > 4096:  # bounded: keys come from the network
+                self._names_by_key.clear()
+            name = self._names_by_key[key] = self.keys.curriculum_of(key)
+        return name
 
     def _on_sample(self, query: zenoh.Query, payload: bytes) -> bytes:
         request = SampleRequest.decode(payload)

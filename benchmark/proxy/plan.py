@@ -1,0 +1,88 @@
+"""The runs of a proxy benchmark: challenge x expert-knowledge level x teacher x seed (x profile).
+
+Teachers are taken from the registry: at each level, every registered teacher whose ``levels``
+include it (a teacher added later joins the benchmark by registering).  Each run is a
+:class:`RunSpec`, a plain frozen record that travels to worker processes and into the results.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import Any, Iterable, Sequence
+
+from teacher_service.knowledge import KnowledgeLevel
+from teacher_service.teachers.registry import TEACHERS
+
+from .students import CHALLENGES
+
+LEVELS = ("none", "low", "high")
+CLIENT_ID = "proxy-student"  # the same in both paths, so that both see the same events
+# Offsets keep the teacher's, the student's and the rugged transform's random streams apart.
+STUDENT_SEED_OFFSET = 100_000
+RUGGED_SEED_OFFSET = 200_000
+
+
+def teachers_for_level(level: str, only: Iterable[str] | None = None) -> list[str]:
+    """Registered teachers that can run at ``level`` (in registry order), optionally restricted."""
+    wanted = None if only is None else set(only)
+    lvl = KnowledgeLevel.parse(level)
+    return [name for name, cls in TEACHERS.items() if lvl in cls.levels and (wanted is None or name in wanted)]
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    challenge: str
+    level: str
+    teacher: str
+    seed: int
+    profile: str
+    episodes: int
+    batch: int = 10  # report batch size and prefetch: the teacher hears about episodes `batch` at a time
+
+    @property
+    def run_id(self) -> str:
+        """Unique within a benchmark; the daemon's curriculum name."""
+        return f"{self.challenge}.{self.level}.{self.teacher}.{self.profile}.s{self.seed}"
+
+    @property
+    def student_seed(self) -> int:
+        return STUDENT_SEED_OFFSET + self.seed
+
+    @property
+    def eval_every(self) -> int:
+        return max(1, self.episodes // 10)
+
+    def curriculum_config(self) -> dict[str, Any]:
+        """Keyword arguments of ``TeacherClient.create`` and ``LocalTeacher`` (after the teacher name)."""
+        ch = CHALLENGES[self.challenge]
+        return {"space": ch.space, "expert_knowledge": self.level, "seed": self.seed,
+                "rugged_seed": RUGGED_SEED_OFFSET + self.seed if ch.rugged else None}
+
+    def to_dict(self) -> dict[str, Any]:
+        return {**asdict(self), "run_id": self.run_id, "student_seed": self.student_seed,
+                **self.curriculum_config()}
+
+
+def build_plan(challenges: Sequence[str], levels: Sequence[str], seeds: Sequence[int], episodes: int,
+               teachers: Iterable[str] | None = None, batch: int = 10) -> list[RunSpec]:
+    unknown = [c for c in challenges if c not in CHALLENGES]
+    if unknown:
+        raise ValueError(f"unknown challenges {unknown}; known: {', '.join(CHALLENGES)}")
+    bad_levels = [lvl for lvl in levels if lvl not in LEVELS]
+    if bad_levels:
+        raise ValueError(f"unknown levels {bad_levels}; use {', '.join(LEVELS)}")
+    if teachers is not None:
+        teachers = list(teachers)
+        missing = [t for t in teachers if t not in TEACHERS]
+        if missing:
+            raise ValueError(f"unknown teachers {missing}; registered: {', '.join(TEACHERS)}")
+    if episodes < 1 or batch < 1:
+        raise ValueError("episodes and batch must be >= 1")
+    plan = []
+    for challenge in challenges:
+        for level in levels:
+            for teacher in teachers_for_level(level, teachers):
+                for seed in seeds:
+                    for profile in CHALLENGES[challenge].profiles:
+                        plan.append(RunSpec(challenge, level, teacher, seed, profile.name, episodes, batch))
+    return plan
