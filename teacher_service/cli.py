@@ -73,14 +73,18 @@ def cmd_list(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(rows, indent=2))
         return 0
+    width = max((len(h["name"]) for row in rows for h in row["hyperparameters"]), default=8)
     for row in rows:
         print(f"{row['name']}: {row['summary']}")
         print(f"  expert knowledge: {', '.join(row['levels'])}")
         if not row["hyperparameters"]:
             print("  hyperparameters: none")
         for h in row["hyperparameters"]:
-            rng = f"[{h['low'] if h['low'] is not None else '-inf'}, {h['high'] if h['high'] is not None else 'inf'}]"
-            print(f"  {h['name']:<10} {h['type']:<6} default {h['default']!s:<8} range {rng:<16} {h['doc']}")
+            if h["type"] == "bool":
+                rng = "true/false"
+            else:
+                rng = f"[{h['low'] if h['low'] is not None else '-inf'}, {h['high'] if h['high'] is not None else 'inf'}]"
+            print(f"  {h['name']:<{width}} {h['type']:<6} default {h['default']!s:<8} range {rng:<16} {h['doc']}")
     return 0
 
 
