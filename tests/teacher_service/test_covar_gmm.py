@@ -10,6 +10,8 @@ from teacher_service.knowledge import ExpertKnowledge
 from teacher_service.spaces import BUILTIN_SPACES, TaskSpace
 from teacher_service.state import pack_state, state_digest, unpack_state
 from teacher_service.teachers import HyperparameterError, make_teacher
+from teacher_service.testing import drive as run
+from teacher_service.testing import improving_return as synthetic_return
 from teacher_service.teachers.alp_gmm import GMMFit, fit_gmm_by_aic
 from teacher_service.teachers.covar_gmm import CovarGMM
 
@@ -23,20 +25,6 @@ def build(space=STUMPS, level="none", seed=7, **hp) -> CovarGMM:
     return make_teacher("covar_gmm", space, knowledge, seed, hp)
 
 
-def synthetic_return(task: np.ndarray, episode: int) -> float:
-    """A student that improves over time on low stumps, never on high ones."""
-    height, spacing = task
-    progress = min(1.0, episode / 400)
-    return float(300.0 * progress * max(0.0, 1.0 - height / 1.5) * (0.5 + spacing / 12) - 100.0)
-
-
-def run(teacher, episodes: int, start: int = 0) -> list[np.ndarray]:
-    tasks = []
-    for i in range(start, start + episodes):
-        task = teacher.sample_task()
-        tasks.append(task)
-        teacher.episodic_update(task, synthetic_return(task, i), False)
-    return tasks
 
 
 def hand_made_fit(cov_time_return: list[float]) -> tuple[GMMFit, np.ndarray]:
