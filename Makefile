@@ -3,7 +3,7 @@ PYTHON ?= python3
 VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
-EXTRAS ?= env,test
+EXTRAS ?= env,torch,test
 
 .PHONY: demo test test-all perf bootstrap clean
 
