@@ -20,7 +20,8 @@ from teacher_service.launcher import DaemonProcess, free_tcp_port
 CHILD_THREAD_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 
 _CLK_TCK = os.sysconf("SC_CLK_TCK")
-ECHO_ROOT = "perfecho"  # key root of perf._echo_server (same key layout as the teacher's)
+ECHO_ROOT = "perfecho"
+WARM_UP_S = 3.0  # key root of perf._echo_server (same key layout as the teacher's)
 
 
 def child_env() -> dict[str, str]:
@@ -43,7 +44,11 @@ def start_daemon(state_dir: Path | None, namespace: str, log_path: Path, fsync: 
         args += ["--fsync", fsync]
     daemon = DaemonProcess(free_tcp_port(), state_dir, namespace=namespace, extra_args=args,
                            log_path=log_path, env=dict(CHILD_THREAD_ENV))
-    return daemon.start(timeout=60.0)
+    daemon.start(timeout=60.0)
+    # The daemon's fit worker imports scikit-learn for a second or two after "ready"; measure the
+    # steady state, not that start-up burst on a 2-core machine.
+    time.sleep(WARM_UP_S)
+    return daemon
 
 
 def stop_daemon(daemon: DaemonProcess | None) -> None:

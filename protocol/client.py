@@ -7,6 +7,10 @@
         ...                                       # run the episode in any environment
         teacher.report_episode(task, episodic_return, success=None, length=n_steps)
 
+A student that trains with a teacher needing its value estimates (SPDL) declares them with
+``teacher.serve_value_estimator(fn)``: the daemon then asks, at each of the teacher's updates,
+``fn(tasks, initial_obs)`` -> one expected return per task (see :meth:`TeacherClient.serve_value_estimator`).
+
 Delivery guarantees: every request carries (client id, sequence number).  A request that gets no
 answer (daemon restarting, network hiccup) is re-sent with the same sequence number until it is
 acknowledged or ``retry_deadline`` passes; the daemon treats a re-sent request idempotently, so a
@@ -26,10 +30,11 @@ from typing import Any, Callable, Iterable, Mapping, Sequence
 import numpy as np
 import zenoh
 
-from .errors import ErrorCode, TeacherError, TeacherUnavailable, UnknownTask, error_for
+from .errors import ErrorCode, InternalError, TeacherError, TeacherUnavailable, UnknownTask, error_for
 from .keys import Keys, check_name
 from .messages import (MAX_BATCH, ControlRequest, CreateSpec, EpisodeReport, ErrorReply, ReportReply, ReportRequest,
-                       SampleReply, SampleRequest, StepBatch, StepRecord, decode_reply, encode_info_request, unpack)
+                       SampleReply, SampleRequest, StepBatch, StepRecord, ValueReply, ValueRequest, decode_reply,
+                       encode_info_request, unpack)
 from .session import DEFAULT_ENDPOINT, SessionOptions, open_session
 from .task import Task
 
@@ -276,6 +281,36 @@ class TeacherClient(BufferedTeacher):
                 log.exception("monitor callback failed")
         self._subscribers.append(self._require_session().declare_subscriber(
             self.keys.teacher(self.curriculum, "monitor"), on_sample))
+
+    def serve_value_estimator(self, fn: Callable[[np.ndarray, list[np.ndarray | None]], Sequence[float]]) -> None:
+        """Answer the daemon's value queries for this client id (``<root>/v1/student/<client>/value``).
+
+        ``fn(tasks, obs)`` gets the env parameters of finished episodes, an (n, d) array, and their
+        initial observations (arrays, or None where the student sent no step records with ``obs``),
+        and returns n finite expected returns (e.g. the critic's V of each initial state).  It runs
+        on a zenoh thread, concurrently with the caller's own requests; make it thread-safe.  A
+        failing ``fn`` is answered with an error, and the teacher falls back to average returns.
+        """
+        def on_query(query: zenoh.Query) -> None:
+            try:
+                request = ValueRequest.decode(query.payload.to_bytes() if query.payload is not None else b"")
+                tasks = np.asarray(request.tasks, dtype=np.float64)
+                obs = [None if o is None else np.asarray(o, dtype=np.float64) for o in request.obs]
+                try:
+                    values = [float(v) for v in np.asarray(fn(tasks, obs), dtype=np.float64).reshape(-1)]
+                except Exception as exc:
+                    raise InternalError(f"value estimator failed: {type(exc).__name__}: {exc}") from None
+                if len(values) != len(tasks) or not all(np.isfinite(values)):
+                    raise InternalError(f"value estimator returned {len(values)} values for {len(tasks)} tasks "
+                                        "(or non-finite ones)")
+                query.reply(query.key_expr, ValueReply(values).encode())
+            except TeacherError as exc:
+                query.reply_err(ErrorReply(exc.code, exc.message).encode())
+            except Exception as exc:
+                log.exception("value query failed")
+                query.reply_err(ErrorReply(ErrorCode.INTERNAL, f"{type(exc).__name__}: {exc}").encode())
+        self._subscribers.append(self._require_session().declare_queryable(
+            self.keys.student(self.client_id, "value"), on_query))
 
     # ------------------------------------------------------------------------------ transport
 

@@ -8,6 +8,7 @@ Layout (``<root>`` defaults to ``tma``; zenoh's own ``namespace`` option may pre
     <root>/v1/teacher/<curriculum>/report      queryable: a batch of episode reports, acknowledged
     <root>/v1/teacher/<curriculum>/step        put: batched per-step records
     <root>/v1/teacher/<curriculum>/monitor     publication: stats and non-exploratory samples
+    <root>/v1/student/<client>/value           queryable a student declares: value estimates (SPDL)
     <root>/v1/alive/teacher/<daemon_id>        liveliness token of a daemon
     <root>/v1/alive/env/<worker_id>            liveliness token of an env worker
     <root>/v1/env/<env_id>/{spec,reset,step}   env workers
@@ -23,6 +24,7 @@ DEFAULT_ROOT = "tma"
 NAME_RE = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.\-]{0,63}$")
 
 TEACHER_OPS = ("control", "sample", "report", "step", "monitor")
+STUDENT_OPS = ("value",)
 
 
 def check_name(name: str, what: str = "name") -> str:
@@ -64,6 +66,12 @@ class Keys:
         if not key.startswith(prefix):
             raise ValueError(f"not a teacher key: {key!r}")
         return key[len(prefix):].split("/", 1)[0]
+
+    def student(self, client: str, op: str) -> str:
+        """A key a student (identified by its client id) serves, e.g. its value estimator."""
+        if op not in STUDENT_OPS:
+            raise ValueError(f"unknown student op {op!r}")
+        return f"{self.base}/student/{check_name(client, 'client id')}/{op}"
 
     def daemon_info(self, daemon_id: str) -> str:
         return f"{self.base}/daemon/{check_name(daemon_id, 'daemon id')}/info"

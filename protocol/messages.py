@@ -22,6 +22,7 @@ MAX_DIMS = 32
 MAX_SEQ = 2**63 - 1
 MAX_HYPERPARAMETERS = 64
 MAX_MESSAGE_CHARS = 4096
+MAX_OBS = 1024  # values in one observation of a step record or value request
 CONTROL_OPS = ("create", "describe", "stats", "delete", "snapshot")
 
 Checker = Callable[[Any, str], Any]
@@ -373,6 +374,9 @@ class ReportReply:
 
 @dataclass(frozen=True)
 class StepRecord:
+    """One student step.  ``obs`` is optional: the observation the step's action was taken in (so
+    the first record of an episode carries its initial state, which SPDL asks value estimates for)."""
+
     task_id: int
     reward: float
     done: bool
@@ -384,7 +388,7 @@ class StepRecord:
 
 def _step_record(value: Any, path: str) -> StepRecord:
     f = _fields(_map(value, path), path, {"task_id": _int(), "reward": _float, "done": _bool},
-                {"obs": _optional(_list(_float, 0, 1024))})
+                {"obs": _optional(_list(_float, 0, MAX_OBS))})
     return StepRecord(f["task_id"], f["reward"], f["done"], f["obs"])
 
 
@@ -405,6 +409,49 @@ class StepBatch:
         f = _fields(unpack(data), "step", {"client": _name, "seq": _int(),
                                            "records": _list(_step_record, 1, MAX_BATCH)})
         return cls(f["client"], f["seq"], f["records"])
+
+
+@dataclass(frozen=True)
+class ValueRequest:
+    """The daemon asks a student for value estimates (``<root>/v1/student/<client>/value``).
+
+    ``tasks`` are the env parameters of finished episodes of ``curriculum``, ``obs`` their initial
+    observations where known (one entry per task, each a list or nil); ``update`` names the
+    teacher's request.  The answer is a :class:`ValueReply` with one value per task, in order.
+    """
+
+    curriculum: str
+    update: int
+    tasks: list[list[float]]
+    obs: list[list[float] | None]
+
+    def encode(self) -> bytes:
+        return pack({"v": PROTOCOL_VERSION, "curriculum": self.curriculum, "update": self.update,
+                     "tasks": self.tasks, "obs": self.obs})
+
+    @classmethod
+    def decode(cls, data: bytes) -> "ValueRequest":
+        f = _fields(unpack(data), "value", {"curriculum": _name, "update": _int(),
+                                            "tasks": _list(_list(_float, 1, MAX_DIMS), 1, MAX_BATCH),
+                                            "obs": _list(_optional(_list(_float, 0, MAX_OBS)), 1, MAX_BATCH)})
+        if len({len(t) for t in f["tasks"]}) != 1:
+            raise BadRequest("value.tasks must all have the same number of values")
+        if len(f["obs"]) != len(f["tasks"]):
+            raise BadRequest(f"value.obs must hold one entry per task ({len(f['tasks'])}), got {len(f['obs'])}")
+        return cls(f["curriculum"], f["update"], f["tasks"], f["obs"])
+
+
+@dataclass(frozen=True)
+class ValueReply:
+    values: list[float]
+
+    def encode(self) -> bytes:
+        return pack({"v": PROTOCOL_VERSION, "values": self.values})
+
+    @classmethod
+    def decode(cls, data: bytes) -> "ValueReply":
+        f = _fields(unpack(data), "value_reply", {"values": _list(_float, 1, MAX_BATCH)})
+        return cls(f["values"])
 
 
 @dataclass(frozen=True)

@@ -19,21 +19,11 @@ from typing import Any
 
 import numpy as np
 
+from benchmark.proxy.students import STUMP_EASY, STUMP_HIGH, STUMP_LOW, stump_tracks_student  # noqa: F401
 from protocol import TeacherClient, TeacherError
 from protocol.session import DEFAULT_ENDPOINT
 
 from .synthetic import SyntheticStudent, grid_test_set
-
-STUMP_LOW, STUMP_HIGH = (0.0, 0.0), (3.0, 6.0)
-STUMP_EASY = (0.0, 6.0)
-
-
-def stump_tracks_student(seed: int) -> SyntheticStudent:
-    """The demo's proxy of a walker on Stump Tracks: tall stumps packed close together are unfeasible."""
-    return SyntheticStudent(
-        STUMP_LOW, STUMP_HIGH, seed=seed, easy_point=STUMP_EASY,
-        unfeasible=lambda centres: centres[:, 0] / 3.0 - centres[:, 1] / 6.0 > 0.4,
-    )
 
 
 def train(teacher: Any, student: SyntheticStudent, episodes: int, eval_every: int,

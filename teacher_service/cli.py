@@ -69,6 +69,7 @@ def cmd_list(args: argparse.Namespace) -> int:
         cls = TEACHERS[name]
         rows.append({"name": name, "summary": cls.summary,
                      "levels": sorted(level.value for level in cls.levels),
+                     "requires": list(cls.requires),
                      "hyperparameters": [h.describe() for h in cls.hyperparameters]})
     if args.json:
         print(json.dumps(rows, indent=2))
@@ -77,6 +78,8 @@ def cmd_list(args: argparse.Namespace) -> int:
     for row in rows:
         print(f"{row['name']}: {row['summary']}")
         print(f"  expert knowledge: {', '.join(row['levels'])}")
+        if row["requires"]:
+            print(f"  requires: {', '.join(row['requires'])} (pip install .[{','.join(row['requires'])}])")
         if not row["hyperparameters"]:
             print("  hyperparameters: none")
         for h in row["hyperparameters"]:

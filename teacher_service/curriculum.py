@@ -12,7 +12,10 @@ it in-process.  It owns:
   without being applied twice.
 
 Every state change goes through :meth:`apply`, with an event (a plain dict) that the daemon writes
-to its log first; replaying the same events on a fresh curriculum rebuilds the same state.
+to its log first; replaying the same events on a fresh curriculum rebuilds the same state.  That
+includes what comes from outside the curriculum: a teacher that waits for the student's value
+estimates (SPDL) publishes :meth:`value_request`, and the answer the daemon obtained is applied as
+a ``values`` event, so a replay sees the same estimates without asking anyone.
 """
 
 from __future__ import annotations
@@ -134,6 +137,9 @@ class Curriculum:
             if self.teacher.needs_steps:
                 self.teacher.step_update(event["records"])
             return None
+        if kind == "values":
+            self.teacher.value_update(event["update"], event["values"], event.get("client"))
+            return None
         raise ValueError(f"unknown event op {kind!r}")
 
     def _sample(self, client: str, seq: int, n: int) -> list[tuple[int, list[float]]]:
@@ -155,10 +161,13 @@ class Curriculum:
     def _report(self, client: str, seq: int, reports: Sequence[Mapping[str, Any]]) -> None:
         scale = self.knowledge.reward_scale
         threshold = self.knowledge.success_threshold
+        needs_steps = self.teacher.needs_steps
         for r in reports:
             teacher_task, _ = self.pending.pop(r["task_id"])
             raw = float(r["return"])
             success = r["success"] if r["success"] is not None else raw > threshold
+            if needs_steps:
+                self.teacher.observe_episode(r["task_id"], r["length"])
             self.teacher.episodic_update(teacher_task, scale(raw), bool(success))
             self.episodes += 1
             self.successes += int(success)
@@ -167,6 +176,17 @@ class Curriculum:
         self.clients.setdefault(client, _ClientRecord()).mark_applied(seq)
 
     # ------------------------------------------------------------------------------ views
+
+    def value_request(self) -> dict[str, Any] | None:
+        """The student value estimates the teacher waits for (see Teacher.value_request), or None;
+        its tasks are given as env parameters (through the rugged transform if any)."""
+        request = self.teacher.value_request() if self.teacher.needs_steps else None
+        if request is None:
+            return None
+        tasks = np.asarray(request["tasks"], dtype=np.float64)
+        if self.rugged is not None:
+            tasks = np.array([self.rugged(t) for t in tasks]).reshape(tasks.shape)
+        return {"update": int(request["update"]), "tasks": tasks, "obs": list(request["obs"])}
 
     def non_exploratory_samples(self, n: int) -> list[list[float]]:
         """Monitoring samples (env parameters) drawn without touching the teacher's state.

@@ -7,6 +7,12 @@ restores every curriculum of its state directory from the latest snapshot plus t
 
 Concurrency: zenoh may call handlers from several threads; one lock serialises every state change,
 so events are applied in exactly the order they are logged.
+
+Value estimates (SPDL): when a teacher publishes a value request after an event, a background
+thread asks the student that sent the event (``<root>/v1/student/<client>/value``, each query
+bounded by ``value_timeout_s``, retried within it while no student is reachable), never holding
+the lock while it waits, then logs the answer (or that none came) as a ``values`` event and
+applies it, so a replay needs no student.
 """
 
 from __future__ import annotations
@@ -14,6 +20,7 @@ from __future__ import annotations
 import logging
 import multiprocessing
 import os
+import queue
 import threading
 import time
 import uuid
@@ -26,13 +33,19 @@ import zenoh
 from protocol.errors import (BadRequest, CurriculumExists, ErrorCode, InternalError, InvalidConfig, TeacherError,
                              UnknownCurriculum, UnknownTask, UnknownTeacher)
 from protocol.keys import Keys, check_name
-from protocol.messages import (ControlRequest, CreateSpec, ErrorReply, ReportReply, ReportRequest, SampleReply,
-                               SampleRequest, StepBatch, WireTask, decode_info_request, encode_reply)
+from protocol.messages import (MAX_BATCH, ControlRequest, CreateSpec, ErrorReply, ReportReply, ReportRequest,
+                               SampleReply, SampleRequest, StepBatch, ValueReply, ValueRequest, WireTask,
+                               decode_info_request, encode_reply)
 from protocol.session import SessionOptions, open_session
 
 from .curriculum import Curriculum, CurriculumConfigError, UnknownTaskError
 from .store import CurriculumStore, DaemonStore
 from .teachers.registry import TEACHERS
+from .teachers.torch_utils import torch_available
+
+MAX_VALUE_CLIENTS = 4  # students asked in turn for one value request
+VALUE_FLOATS_PER_QUERY = 200_000  # keeps a value query well under the payload limit
+FIT_WORKER_NICENESS = 5
 
 log = logging.getLogger("tma.teacher.daemon")
 
@@ -76,6 +89,7 @@ class TeacherDaemon:
         monitor_interval_s: float = 5.0,
         monitor_samples: int = 10,
         fit_workers: int = 1,
+        value_timeout_s: float = 2.0,
     ):
         self.options = session
         self.keys = Keys(root)
@@ -99,12 +113,19 @@ class TeacherDaemon:
         # Teachers' model fits (GMM refits) run here, off the request path; 0 runs them inline.
         self.fit_workers = fit_workers
         self._fit_pool: ProcessPoolExecutor | None = None
+        self._torch_worker_warm = False
+        # Value queries to students, made by one background thread off the lock.
+        self.value_timeout_s = value_timeout_s
+        self._value_jobs: queue.Queue = queue.Queue()
+        self._values_asked: dict[str, int] = {}  # curriculum -> update id already queued
+        self._value_thread: threading.Thread | None = None
 
     # ------------------------------------------------------------------------------ lifecycle
 
     def start(self) -> "TeacherDaemon":
         if self.fit_workers > 0:
-            self._fit_pool = ProcessPoolExecutor(self.fit_workers, mp_context=multiprocessing.get_context("spawn"))
+            self._fit_pool = ProcessPoolExecutor(self.fit_workers, mp_context=multiprocessing.get_context("spawn"),
+                                                 initializer=_init_fit_worker)
             self._fit_pool.submit(_warm_up_fit_worker)  # import sklearn now, not at the first refit
         self._restore()
         self._session = open_session(self.options)
@@ -120,6 +141,10 @@ class TeacherDaemon:
         self._declared.append(s.liveliness().declare_token(k.alive_teacher(self.daemon_id)))
         self._background = threading.Thread(target=self._background_loop, name="tma-monitor", daemon=True)
         self._background.start()
+        # A value request a restored teacher still waits for is asked at its next event (the
+        # students have reconnected by then), like any new one.
+        self._value_thread = threading.Thread(target=self._value_loop, name="tma-values", daemon=True)
+        self._value_thread.start()
         log.info("daemon %s serving %d curricula (listen=%s, namespace=%s, state=%s)", self.daemon_id,
                  len(self.curricula), list(self.options.listen), self.options.namespace,
                  self.store.root if self.store else "in memory")
@@ -131,6 +156,10 @@ class TeacherDaemon:
         if self._background is not None:
             self._background.join(timeout=5)
             self._background = None
+        if self._value_thread is not None:
+            self._value_jobs.put(None)
+            self._value_thread.join(timeout=self.value_timeout_s + 5)
+            self._value_thread = None
         for declared in [*self._publishers.values(), *reversed(self._declared)]:
             try:
                 declared.undeclare()
@@ -187,11 +216,12 @@ class TeacherDaemon:
 
     # ------------------------------------------------------------------------------ handlers
 
-    def _guard(self, handler: Callable[[zenoh.Query], bytes]) -> Callable[[zenoh.Query], None]:
+    def _guard(self, handler: Callable[[zenoh.KeyExpr, bytes], bytes]) -> Callable[[zenoh.Query], None]:
         def callback(query: zenoh.Query) -> None:
             try:
-                payload = query.payload.to_bytes() if query.payload is not None else b""
-                query.reply(query.key_expr, handler(query, payload))
+                key = query.key_expr  # each access builds a new object: read it once
+                payload = query.payload
+                query.reply(key, handler(key, payload.to_bytes() if payload is not None else b""))
             except TeacherError as exc:
                 query.reply_err(ErrorReply(exc.code, exc.message).encode())
             except Exception as exc:
@@ -218,20 +248,20 @@ class TeacherDaemon:
             name = self._names_by_key[key] = self.keys.curriculum_of(key)
         return name
 
-    def _on_sample(self, query: zenoh.Query, payload: bytes) -> bytes:
+    def _on_sample(self, key: zenoh.KeyExpr, payload: bytes) -> bytes:
         request = SampleRequest.decode(payload)
         with self._lock:
-            hosted = self._hosted(query.key_expr)
+            hosted = self._hosted(key)
             tasks, event = hosted.curriculum.sample_event(request.client, request.seq, request.n)
             if event is not None:
                 tasks = hosted.record(event)
                 self._maybe_snapshot(hosted)
         return SampleReply([WireTask(tid, params) for tid, params in tasks]).encode()
 
-    def _on_report(self, query: zenoh.Query, payload: bytes) -> bytes:
+    def _on_report(self, key: zenoh.KeyExpr, payload: bytes) -> bytes:
         request = ReportRequest.decode(payload)
         with self._lock:
-            hosted = self._hosted(query.key_expr)
+            hosted = self._hosted(key)
             try:
                 event = hosted.curriculum.report_event(request.client, request.seq, request.reports)
             except UnknownTaskError as exc:
@@ -240,11 +270,14 @@ class TeacherDaemon:
                 return ReportReply(request.seq, 0, True).encode()
             hosted.record(event)
             self._maybe_snapshot(hosted)
+            self._maybe_ask_values(hosted, [request.client])
         return ReportReply(request.seq, len(request.reports), False).encode()
 
-    def _on_control(self, query: zenoh.Query, payload: bytes) -> bytes:
+    def _on_control(self, key: zenoh.KeyExpr, payload: bytes) -> bytes:
         request = ControlRequest.decode(payload)
-        name = self.keys.curriculum_of(str(query.key_expr))
+        if request.op == "create":
+            _import_extras(request.create.teacher)
+        name = self.keys.curriculum_of(str(key))
         try:
             check_name(name, "curriculum name")
         except ValueError as exc:
@@ -252,7 +285,7 @@ class TeacherDaemon:
         with self._lock:
             if request.op == "create":
                 return self._create(name, request.create, request.exist_ok)
-            hosted = self._hosted(query.key_expr)
+            hosted = self._hosted(key)
             if request.op == "describe":
                 return encode_reply(hosted.curriculum.describe())
             if request.op == "stats":
@@ -308,9 +341,15 @@ class TeacherDaemon:
         curriculum = Curriculum(name, spec)
         if self._fit_pool is not None:
             curriculum.teacher.fit_executor = self._fit_pool
+            if "torch" in curriculum.teacher.requires and not self._torch_worker_warm:
+                try:
+                    self._fit_pool.submit(_warm_up_torch_worker)  # import torch there before the first step
+                    self._torch_worker_warm = True
+                except Exception:  # a broken pool: the teacher's steps then run inline
+                    log.exception("could not warm up a fit worker")
         return curriculum
 
-    def _on_info(self, query: zenoh.Query, payload: bytes) -> bytes:
+    def _on_info(self, key: zenoh.KeyExpr, payload: bytes) -> bytes:
         decode_info_request(payload)
         with self._lock:
             curricula = sorted(self.curricula)
@@ -327,12 +366,94 @@ class TeacherDaemon:
                 hosted = self._hosted(sample.key_expr)
                 hosted.record({"op": "steps", "client": batch.client, "seq": batch.seq,
                                "records": [r.to_wire() for r in batch.records]})
+                self._maybe_ask_values(hosted, [batch.client])
         except TeacherError as exc:
             self.bad_step_batches += 1
             log.warning("dropped a step batch on %s: %s", sample.key_expr, exc)
         except Exception:
             self.bad_step_batches += 1
             log.exception("internal error on step batch %s", sample.key_expr)
+
+    # ------------------------------------------------------------------------------ value estimates
+
+    def _maybe_ask_values(self, hosted: _Hosted, clients: list[str]) -> None:
+        """With the lock held, after an event: queue the teacher's new value request, if any."""
+        curriculum = hosted.curriculum
+        if not curriculum.teacher.needs_steps or hosted.faulted is not None:
+            return
+        pending = curriculum.teacher.value_request()
+        if pending is None or self._values_asked.get(curriculum.name) == pending["update"]:
+            return
+        self._values_asked[curriculum.name] = pending["update"]
+        self._value_jobs.put((hosted, curriculum.value_request(), clients[:MAX_VALUE_CLIENTS]))
+
+    def _value_loop(self) -> None:
+        while True:
+            job = self._value_jobs.get()
+            if job is None or self._stop.is_set():
+                return
+            hosted, request, clients = job
+            try:
+                values, client = self._ask_values(hosted.curriculum.name, request, clients)
+                with self._lock:
+                    name = hosted.curriculum.name
+                    if self.curricula.get(name) is not hosted or hosted.faulted is not None:
+                        continue
+                    current = hosted.curriculum.teacher.value_request()
+                    if current is None or current["update"] != request["update"]:
+                        continue  # the teacher stopped waiting (it fell back to average returns)
+                    hosted.record({"op": "values", "update": request["update"], "values": values, "client": client})
+                    self._maybe_snapshot(hosted)
+                    self._maybe_ask_values(hosted, clients)
+            except Exception:
+                log.exception("value estimates for curriculum %s failed", hosted.curriculum.name)
+
+    def _ask_values(self, name: str, request: dict[str, Any], clients: list[str]) -> tuple[list[float] | None,
+                                                                                        str | None]:
+        """Ask ``clients`` in turn (chunked queries, each bounded by the timeout); the first full answer."""
+        session = self._session
+        tasks = request["tasks"].tolist()
+        obs = [None if o is None else [float(v) for v in o] for o in request["obs"]]
+        width = max([len(tasks[0])] + [len(o) for o in obs if o is not None])
+        chunk = max(1, min(MAX_BATCH, VALUE_FLOATS_PER_QUERY // (width + 1)))
+        for client in clients:
+            if session is None or self._stop.is_set():
+                break
+            values: list[float] = []
+            for start in range(0, len(tasks), chunk):
+                payload = ValueRequest(name, request["update"], tasks[start:start + chunk],
+                                       obs[start:start + chunk]).encode()
+                answer = self._value_query(session, self.keys.student(client, "value"), payload,
+                                           len(tasks[start:start + chunk]))
+                if answer is None:
+                    break
+                values.extend(answer)
+            else:
+                return values, client
+        return None, None
+
+    def _value_query(self, session: zenoh.Session, key: str, payload: bytes, expected: int) -> list[float] | None:
+        """One answer within ``value_timeout_s``; while nobody serves ``key`` (a query then ends at once
+        with no reply, e.g. a student still reconnecting) it is asked again until the time is up."""
+        deadline = time.monotonic() + self.value_timeout_s
+        try:
+            while not self._stop.is_set():
+                for reply in session.get(key, payload=payload, timeout=max(0.05, deadline - time.monotonic())):
+                    if reply.ok is None:
+                        log.warning("value query %s answered with an error: %r", key,
+                                    reply.err.payload.to_bytes()[:200])
+                        return None
+                    values = ValueReply.decode(reply.ok.payload.to_bytes()).values
+                    if len(values) != expected:
+                        log.warning("value query %s: %d values for %d tasks", key, len(values), expected)
+                        return None
+                    return values
+                if time.monotonic() + 0.1 >= deadline:
+                    break
+                time.sleep(0.1)
+        except TeacherError as exc:
+            log.warning("value query %s: bad reply: %s", key, exc)
+        return None
 
     # ------------------------------------------------------------------------------ background
 
@@ -377,3 +498,29 @@ class TeacherDaemon:
 
 def _warm_up_fit_worker() -> None:
     from .teachers import gmm  # noqa: F401  (imports scikit-learn in the worker)
+
+
+def _init_fit_worker() -> None:
+    """Runs in every fit worker: neural teachers' steps use one torch thread there (torch_utils), and
+    the worker yields the CPU to the daemon's request handling (a lower scheduling priority)."""
+    from .teachers.torch_utils import mark_fit_worker
+
+    mark_fit_worker()
+    try:
+        os.nice(FIT_WORKER_NICENESS)
+    except (AttributeError, OSError):  # not on this platform, or not allowed
+        pass
+
+
+def _warm_up_torch_worker() -> None:
+    from .teachers.torch_utils import fit_worker_threads
+
+    if torch_available():
+        fit_worker_threads()
+
+
+def _import_extras(teacher: str) -> None:
+    """Import a teacher's optional extras (torch: seconds the first time) before taking the lock."""
+    cls = TEACHERS.get(teacher)
+    if cls is not None and "torch" in cls.requires:
+        torch_available()

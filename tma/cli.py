@@ -12,6 +12,10 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
     from teacher_service import cli as teacher_cli
     teacher_cli.add_parser(sub)
+    from env_service import cli as env_cli
+    env_cli.add_parser(sub)
+    from student_service import cli as student_cli
+    student_cli.add_parser(sub)
     from protocol import router
     router.add_parser(sub)
     from benchmark import cli as bench_cli

@@ -26,7 +26,7 @@ from .students import CHALLENGES, make_student
 
 SINGLE_THREAD_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 # Rough relative cost of a run, to start the slow ones first and keep every worker busy to the end.
-_COST = {"covar_gmm": 4.0, "alp_gmm": 3.0, "riac": 1.0}
+_COST = {"goal_gan": 5.0, "covar_gmm": 4.0, "alp_gmm": 3.0, "riac": 1.0, "setter_solver": 1.0}
 
 
 def run_one(spec: RunSpec, teacher: Any) -> dict[str, Any]:
@@ -57,7 +57,8 @@ def run_via_daemon(spec: RunSpec, endpoint: str, namespace: str | None) -> dict[
 
     with TeacherClient(spec.run_id, connect=endpoint, namespace=namespace, **_client_options(spec)) as client:
         client.wait_until_ready(30)
-        client.create(spec.teacher, **spec.curriculum_config(), exist_ok=False)
+        # exist_ok: a create re-sent after a slow first reply (a teacher importing torch) just attaches
+        client.create(spec.teacher, **spec.curriculum_config(), exist_ok=True)
         return run_one(spec, client)
 
 
@@ -107,9 +108,13 @@ def run_plan(plan: Sequence[RunSpec], path: str, workers: int, endpoint: str | N
     return results  # type: ignore[return-value]
 
 
-def start_daemon(out_dir: Path, namespace: str):
-    """A teacher daemon process on a free loopback port, logging to ``out_dir/daemon.log``."""
+def start_daemon(out_dir: Path, namespace: str, fit_workers: int = 2):
+    """An in-memory teacher daemon process on a free loopback port, logging to ``out_dir/daemon.log``.
+
+    ``fit_workers``: the daemon's processes for GMM refits; in this benchmark they do most of the
+    daemon's work (the refits are deterministic whatever their number or speed).
+    """
     from teacher_service.launcher import DaemonProcess, free_tcp_port
 
     return DaemonProcess(free_tcp_port(), None, namespace=namespace, log_path=out_dir / "daemon.log",
-                         env=SINGLE_THREAD_ENV).start()
+                         extra_args=["--fit-workers", str(fit_workers)], env=SINGLE_THREAD_ENV).start()

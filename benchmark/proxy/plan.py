@@ -22,6 +22,17 @@ STUDENT_SEED_OFFSET = 100_000
 RUGGED_SEED_OFFSET = 200_000
 
 
+def teacher_hyperparameters(teacher: str) -> dict[str, Any]:
+    """Non-default hyperparameters of ``teacher`` in this benchmark (the same in both paths).
+
+    Synthetic students have no value estimator to answer a teacher's value queries (SPDL): over the
+    bus the "no answer" would land at a time-dependent point of the run, so such teachers are told
+    not to wait for one and use the episodic returns, as REFERENCE.md allows.
+    """
+    cls = TEACHERS[teacher]
+    return {"value_wait": 0} if any(h.name == "value_wait" for h in cls.hyperparameters) else {}
+
+
 def teachers_for_level(level: str, only: Iterable[str] | None = None) -> list[str]:
     """Registered teachers that can run at ``level`` (in registry order), optionally restricted."""
     wanted = None if only is None else set(only)
@@ -56,6 +67,7 @@ class RunSpec:
         """Keyword arguments of ``TeacherClient.create`` and ``LocalTeacher`` (after the teacher name)."""
         ch = CHALLENGES[self.challenge]
         return {"space": ch.space, "expert_knowledge": self.level, "seed": self.seed,
+                "hyperparameters": teacher_hyperparameters(self.teacher),
                 "rugged_seed": RUGGED_SEED_OFFSET + self.seed if ch.rugged else None}
 
     def to_dict(self) -> dict[str, Any]:

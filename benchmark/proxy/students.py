@@ -4,10 +4,11 @@ Every student is a :class:`~student_service.synthetic.SyntheticStudent` over the
 Tracks space ``[0, 3] x [0, 6]`` (stump height, obstacle spacing), 10 x 10 cells, wrapped in a
 :class:`ProxyStudent` that turns the env parameters of the challenge's space into what the student
 plays.  The base difficulty (the demo's): tall stumps packed close together (cells with
-``h / 3 - s / 6 > 0.4``, 15 of the 100) are unfeasible; competence spreads from the easy corner
-``(0, 6)``.  The proxy base adds a *floor*: cells of the lowest height row (``h < 0.3``, the
-nearly flat tracks) are mastered from the start, so a fresh student already walks on flat ground
-(10% of the test set) and every teacher has a frontier to find within a few thousand episodes.
+``h / 3 - s / 6 > 0.4``, 16 of the 100) are unfeasible; competence spreads from the easy corner
+``(0, 6)``.  The proxy base differs from the demo's student in two ways, so that every teacher has
+a frontier to find within a few thousand episodes: a *floor* (the cells of the lowest height row,
+``h < 0.3``, the nearly flat tracks, are mastered from the start: 10% of the test set) and a
+learn rate of 0.2 (a practised reachable cell is mastered after 7 episodes instead of 14).
 
 The test set is always the 100-task 10 x 10 grid over ``[0, 3] x [0, 6]``, one task per cell.
 
@@ -25,8 +26,10 @@ Challenges (``CHALLENGES``):
 * ``rugged``: base space, and the curriculum gets a ``rugged_seed``: the daemon (or the in-process
   curriculum) maps the teacher's task into the env space through the shuffled-intervals transform;
   the student plays the mapped parameters, the teacher learns from its own task.
-* ``diverse``: base space; four student profiles (``DIVERSE_PROFILES``: slow or fast learners,
-  axis or diagonal spreading of competence), each run as a separate run; their results are pooled.
+* ``diverse``: base space; two student profiles (``DIVERSE_PROFILES``): a slow learner (learn rate
+  0.1) whose competence spreads to axis neighbours only, and a fast one (0.3) whose competence also
+  spreads diagonally (the paper pools 2 bodies x 2 learners); each profile is a separate run and
+  the table pools all of them (seeds x profiles).
 
 Also here: ``stump_tracks_student``, the demo's student (no floor), used by
 ``student_service.synthetic_worker``.
@@ -70,16 +73,15 @@ class Profile:
     """How a student learns: competence gain per practice and which neighbours unlock a cell."""
 
     name: str
-    learn_rate: float = 0.1
+    learn_rate: float = 0.2
     neighbour_rule: str = "axis"
 
 
 BASE_PROFILE = Profile("base")
+# Two profiles rather than the paper's four experiments keep the default run within its time budget.
 DIVERSE_PROFILES = (
-    Profile("slow-axis", 0.05, "axis"),
-    Profile("fast-axis", 0.2, "axis"),
-    Profile("slow-diagonal", 0.05, "diagonal"),
-    Profile("fast-diagonal", 0.2, "diagonal"),
+    Profile("slow-axis", 0.1, "axis"),
+    Profile("fast-diagonal", 0.3, "diagonal"),
 )
 
 

@@ -86,6 +86,7 @@ class Teacher(ABC):
     hyperparameters: ClassVar[tuple[Hyperparameter, ...]] = ()
     levels: ClassVar[frozenset[KnowledgeLevel]] = ALL_LEVELS
     needs_steps: ClassVar[bool] = False
+    requires: ClassVar[tuple[str, ...]] = ()  # optional extras the teacher needs (e.g. "torch")
     fit_executor: Any = InlineExecutor()
 
     def __init__(self, space: TaskSpace, knowledge: ExpertKnowledge, seed: int, **hyperparameters: Any):
@@ -123,6 +124,19 @@ class Teacher(ABC):
 
     def step_update(self, records: list[Any]) -> None:
         """Per-step records, for teachers that set ``needs_steps``."""
+
+    def observe_episode(self, task_id: int, length: int | None) -> None:
+        """For teachers that set ``needs_steps``: the curriculum's id and the reported length of the
+        episode whose :meth:`episodic_update` comes next (links per-step records to episodes)."""
+
+    def value_request(self) -> Mapping[str, Any] | None:
+        """The student value estimates the teacher waits for, or None (see ``spdl``).
+
+        ``{"update": id, "tasks": (n, d) array, "obs": [array or None] * n}``; a pure view."""
+        return None
+
+    def value_update(self, update: int, values: list[float] | None, source: str | None) -> None:
+        """The answer to :meth:`value_request` ``update`` (None: no student answered)."""
 
     @abstractmethod
     def non_exploratory_sample(self, rng: np.random.Generator) -> np.ndarray:

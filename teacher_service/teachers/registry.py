@@ -2,6 +2,10 @@
 
 ``register_teacher`` adds a Teacher subclass; ``make_teacher`` builds one with validated
 hyperparameters after checking that it can run at the requested expert-knowledge level.
+
+The neural teachers (GoalGAN, Setter-Solver, SPDL) are registered whether or not torch is
+installed: their modules import torch only when a teacher is built, which raises
+``torch_utils.TorchUnavailableError`` (a ValueError, so an INVALID_CONFIG reply) without it.
 """
 
 from __future__ import annotations
@@ -14,8 +18,11 @@ from .adr import ADR
 from .alp_gmm import ALPGMM
 from .base import Teacher
 from .covar_gmm import CovarGMM
+from .goal_gan import GoalGAN
 from .random_teacher import RandomTeacher
 from .riac import RIAC
+from .setter_solver import SetterSolver
+from .spdl import SPDL
 
 TEACHERS: dict[str, type[Teacher]] = {}
 
@@ -57,5 +64,5 @@ def make_teacher(name: str, space: TaskSpace, knowledge: ExpertKnowledge, seed: 
     return cls(space, knowledge, seed, **dict(hyperparameters or {}))
 
 
-for _cls in (RandomTeacher, ADR, RIAC, CovarGMM, ALPGMM):
+for _cls in (RandomTeacher, ADR, RIAC, CovarGMM, ALPGMM, GoalGAN, SPDL, SetterSolver):
     register_teacher(_cls)

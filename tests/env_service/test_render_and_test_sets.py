@@ -1,4 +1,4 @@
-"""rgb_array rendering, the shared test-set loader, registration and gymnasium's env checker."""
+"""rgb_array rendering, the shared test-set loader, registration and gymnasium's env checker (every body)."""
 
 import warnings
 
@@ -8,6 +8,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import env_service
+from env_service.bodies import BODIES
 from env_service.constants import SCALE, VIEWPORT_H, VIEWPORT_W
 from env_service.render import LIDAR, SKY
 from env_service.stump_tracks import StumpTracksEnv
@@ -75,8 +76,9 @@ def test_registered_with_gymnasium():
     env.close()
 
 
-def test_gymnasium_check_env_passes_for_classic_bipedal():
-    env = gym.make("tma/StumpTracks-v0", body="classic_bipedal", render_mode="rgb_array")
+@pytest.mark.parametrize("body", sorted(BODIES))
+def test_gymnasium_check_env_passes_for_every_body(body):
+    env = gym.make("tma/StumpTracks-v0", body=body, render_mode="rgb_array")
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         check_env(env.unwrapped)

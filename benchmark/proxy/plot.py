@@ -1,0 +1,55 @@
+"""Bar chart of a proxy benchmark: one panel per challenge, bars per teacher grouped by level.
+
+Error bars are the sample std; a star above a bar marks a significant difference from Random
+(Welch, p < 0.05).  matplotlib is imported here only, with the Agg backend (no display needed).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+from .stats import LEVEL_WORDS, can_run, teacher_label
+from .students import CHALLENGES
+
+
+def plot_bars(summary: Mapping[str, Any], challenges: Sequence[str], levels: Sequence[str],
+              teachers: Sequence[str], path: str | Path, episodes: int) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    colours = plt.get_cmap("tab10")
+    width = 0.8 / max(1, len(teachers))
+    fig, axes = plt.subplots(1, len(challenges), figsize=(3.6 * len(challenges) + 1.5, 4.2), sharey=True,
+                             squeeze=False)
+    for ax, challenge in zip(axes[0], challenges):
+        for t_index, teacher in enumerate(teachers):
+            xs, means, stds, stars = [], [], [], []
+            for l_index, level in enumerate(levels):
+                stats = summary.get(level, {}).get(challenge, {}).get(teacher)
+                if stats is None or not can_run(teacher, level):
+                    continue
+                xs.append(l_index - 0.4 + width * (t_index + 0.5))
+                means.append(stats["mean"])
+                stds.append(stats["std"])
+                stars.append(stats["vs_random"])
+            ax.bar(xs, means, width, yerr=stds, capsize=2, color=colours(t_index % 10),
+                   label=teacher_label(teacher) if challenge == challenges[0] else None)
+            for x, m, s, star in zip(xs, means, stds, stars):
+                if star:
+                    ax.text(x, m + s + 1, "*", ha="center", va="bottom", fontsize=11)
+        ax.set_title(CHALLENGES[challenge].label if challenge in CHALLENGES else challenge)
+        ax.set_xticks(range(len(levels)))
+        ax.set_xticklabels([f"{LEVEL_WORDS[lvl]} EK" for lvl in levels])
+        ax.grid(axis="y", alpha=0.3)
+    axes[0][0].set_ylabel(f"% test tasks mastered after {episodes} episodes")
+    axes[0][0].set_ylim(bottom=0)
+    fig.legend(loc="center right", frameon=False)
+    fig.suptitle("Proxy benchmark (synthetic students); * : differs from Random, Welch p < 0.05")
+    fig.tight_layout(rect=(0, 0, 1 - 1.3 / fig.get_figwidth(), 0.95))
+    path = Path(path)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

@@ -1,0 +1,144 @@
+"""Statistics and tables of a proxy benchmark.
+
+A *population* is the final % mastered of every run of one (challenge, level, teacher): one value
+per seed, or per seed and student profile for the diverse-students challenge.  Each population is
+compared with Random's on the same challenge and level by Welch's t-test
+(``scipy.stats.ttest_ind(equal_var=False)``).  :func:`markdown_table` renders one table per
+expert-knowledge level shaped like the paper's Tables 4-6: rows are teachers, columns challenges,
+cells ``mean (± std)``, ``-`` where the teacher cannot run at that level.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from collections import defaultdict
+from typing import Any, Iterable, Mapping, Sequence
+
+import numpy as np
+
+from teacher_service.knowledge import KnowledgeLevel
+from teacher_service.teachers.registry import TEACHERS
+
+from .students import CHALLENGES
+
+BASELINE = "random"
+ALPHA = 0.05
+TEACHER_LABELS = {"random": "Random", "adr": "ADR", "alp_gmm": "ALP-GMM", "covar_gmm": "Covar-GMM", "riac": "RIAC",
+                  "goal_gan": "GoalGAN", "spdl": "SPDL", "setter_solver": "Setter-Solver"}
+LEVEL_WORDS = {"none": "no", "low": "low", "high": "high"}
+
+
+def teacher_label(name: str) -> str:
+    return TEACHER_LABELS.get(name, name)
+
+
+def can_run(teacher: str, level: str) -> bool:
+    cls = TEACHERS.get(teacher)
+    return cls is not None and KnowledgeLevel.parse(level) in cls.levels
+
+
+def populations(runs: Iterable[Mapping[str, Any]]) -> dict[tuple[str, str, str], list[float]]:
+    """(challenge, level, teacher) -> final % mastered of each run."""
+    out: dict[tuple[str, str, str], list[float]] = defaultdict(list)
+    for record in runs:
+        run = record["run"]
+        out[(run["challenge"], run["level"], run["teacher"])].append(float(record["percent_mastered"]))
+    return dict(out)
+
+
+def welch_p(a: Sequence[float], b: Sequence[float]) -> float | None:
+    """Two-sided p-value of Welch's t-test, or None when it is undefined (n < 2, no variance)."""
+    if len(a) < 2 or len(b) < 2:
+        return None
+    from scipy.stats import ttest_ind
+
+    with warnings.catch_warnings():  # identical values in a population: scipy warns, the p-value stands
+        warnings.simplefilter("ignore", RuntimeWarning)
+        p = float(ttest_ind(a, b, equal_var=False).pvalue)
+    return None if math.isnan(p) else p
+
+
+def summarise(runs: Iterable[Mapping[str, Any]]) -> dict[str, dict[str, dict[str, dict[str, Any]]]]:
+    """level -> challenge -> teacher -> {n, mean, std, values, p_vs_random, vs_random}.
+
+    ``std`` is the sample standard deviation (0 for one run); ``vs_random`` is "above" or "below"
+    when Welch's test against Random gives p < ALPHA, else None.
+    """
+    pops = populations(runs)
+    summary: dict[str, dict[str, dict[str, dict[str, Any]]]] = {}
+    for (challenge, level, teacher), values in pops.items():
+        baseline = pops.get((challenge, level, BASELINE))
+        p = welch_p(values, baseline) if baseline is not None and teacher != BASELINE else None
+        mean = float(np.mean(values))
+        direction = None
+        if p is not None and p < ALPHA:
+            direction = "above" if mean > float(np.mean(baseline)) else "below"
+        summary.setdefault(level, {}).setdefault(challenge, {})[teacher] = {
+            "n": len(values), "mean": mean, "std": float(np.std(values, ddof=1)) if len(values) > 1 else 0.0,
+            "values": values, "p_vs_random": p, "vs_random": direction,
+        }
+    return summary
+
+
+def ordered_teachers(names: Iterable[str]) -> list[str]:
+    """Random first, then registry order, then anything unregistered."""
+    names = set(names)
+    order = [BASELINE] + [t for t in TEACHERS if t != BASELINE] + sorted(names - set(TEACHERS))
+    return [t for t in order if t in names]
+
+
+def format_cell(stats: Mapping[str, Any], best: bool) -> str:
+    text = f"{stats['mean']:.1f} (± {stats['std']:.1f})"
+    if best:
+        text = f"**{text}**"
+    if stats.get("vs_random") == "above":
+        text += " *↑"
+    elif stats.get("vs_random") == "below":
+        text += " *↓"
+    return text
+
+
+def markdown_table(summary: Mapping[str, Any], level: str, challenges: Sequence[str], teachers: Sequence[str],
+                   caption: str = "") -> str:
+    """One Markdown table: rows ``teachers``, columns ``challenges``, for expert-knowledge ``level``."""
+    cells = summary.get(level, {})
+    best = {}
+    for c in challenges:
+        means = [s["mean"] for s in cells.get(c, {}).values()]
+        best[c] = max(means) if means else None
+    lines = [caption, ""] if caption else []
+    lines.append("| Teacher | " + " | ".join(CHALLENGES[c].label if c in CHALLENGES else c for c in challenges) + " |")
+    lines.append("|---|" + "---|" * len(challenges))
+    for teacher in teachers:
+        row = []
+        for c in challenges:
+            stats = cells.get(c, {}).get(teacher)
+            if not can_run(teacher, level):
+                row.append("-")
+            elif stats is None:
+                row.append("n/a")
+            else:
+                row.append(format_cell(stats, best[c] is not None and stats["mean"] == best[c]))
+        lines.append(f"| {teacher_label(teacher)} | " + " | ".join(row) + " |")
+    return "\n".join(lines)
+
+
+def caption_for(level: str, episodes: int, seeds: int, profiles: int | None) -> str:
+    pooled = f"; Diverse stud. pools {profiles} student profiles per seed" if profiles else ""
+    plural = "s" if seeds != 1 else ""
+    return (f"**Table ({level}).** % of the 100 test tasks mastered after {episodes} episodes with "
+            f"**{LEVEL_WORDS[level]}** expert knowledge: mean (± sample std) over {seeds} seed{plural}{pooled}. "
+            f"Bold: best mean of the column. `*↑` / `*↓`: significantly above / below Random on the same "
+            f"challenge (Welch's t-test, p < {ALPHA}). `-`: the teacher cannot run at this level.")
+
+
+def all_tables(runs: Sequence[Mapping[str, Any]], levels: Sequence[str], challenges: Sequence[str],
+               episodes: int, seeds: int) -> tuple[dict[str, Any], str]:
+    """The summary and the Markdown of one table per level."""
+    summary = summarise(runs)
+    teachers = ordered_teachers(r["run"]["teacher"] for r in runs)
+    profiles = len(CHALLENGES["diverse"].profiles) if "diverse" in challenges else None
+    tables = [markdown_table(summary, lvl, challenges, teachers, caption_for(lvl, episodes, seeds, profiles))
+              for lvl in levels]
+    return summary, "\n\n".join(tables) + "\n"

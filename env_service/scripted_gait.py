@@ -1,0 +1,162 @@
+"""A scripted walking gait for classic_bipedal (calibration: the walker can walk) and the stump limit.
+
+``ScriptedGait()`` is a policy: call it with a 24-value classic_bipedal observation, get 4 actions.
+It is a three-phase state machine over the legs' roles (one swings, the other stands), with PD
+control of joint-angle targets read from the observation:
+
+    SWING  swing hip -> far forward, swing knee tucked; the stance knee bends gradually, which puts
+           the stance foot behind the hips so the body tips forward.  Ends when the stance hip has
+           rotated behind ``behind`` (the body has passed over the foot) and the swing thigh is
+           forward of ``min_swing``.
+    REACH  swing hip -> landing angle (pushed further forward when the walker is faster than
+           ``v_ref``: foot placement slows it), swing knee opens to the landing bend.  Ends when the
+           swing foot touches the ground.
+    PUSH   the rear (old stance) knee extends and pushes off; the new stance knee holds its landing
+           bend.  Ends when the rear knee is nearly straight or the walker is fast; the legs swap.
+
+Always on: both hips level the hull (pitch and pitch rate, with a nose-up target when faster than
+``v_ref``), both knees damp the hull's vertical speed, and the result is scaled and clipped to
+[-1, 1].  Same ideas as Gymnasium's BipedalWalker heuristic (state machine, PD targets, hull-level
+feedback); the phases, the speed regulation and all numbers here are our own.
+
+What was fixed.  Our first version (the usual heuristic recipe, stance knee starting almost
+straight) stalled from our spawn: the stance hip starts below its threshold, so it went straight to
+REACH, the reaching foot could not get down to the ground, and the walker stood and drifted back
+(this gait with ``start_knee=-0.1`` still falls over backwards within about 110 steps).  Starting
+with the stance knee bent (``start_knee``) is what gets it going; the gains were then retuned for our
+solver (8 substeps x 25 iterations, stiff joints) by the search below, which also removed a speed
+runaway that made earlier versions fall after 10-20 m.  The speed-feedback terms (``k_place``,
+``k_lean``) ended up small: on flat ground the gait works without them.  Nothing in the physics or
+the spawn was changed.  The numbers in :data:`DEFAULT` came from a
+seeded random search in stages (perturb a few parameters, keep the change if the objective over
+flat-ground episodes improves: seeds 0-31, then 200-239, obstacle_spacing cycling 6, 3, 1, 0; the
+objective is the mean return minus a penalty for finishing after 1300 steps, so that the gait keeps a
+margin to the 2000-step cap).  On 200 held-out seeds (100-179 and 300-419, same tasks) it crossed
+196 times, with returns 313.7 to 315.0 in at most 1595 steps (median about 1540); the 4 failures
+are falls on the way.  ``tests/env_service/test_video_and_gait.py`` checks three seeds.
+
+Stump limit (the calibration heuristic of the benchmark).  Stumps taller than about 3 (mean height in
+TERRAIN_STEP units, i.e. about 1.4 m) are impassable for classic_bipedal: standing on a straight leg
+its hips are 2.27 m above the ground (two 1.13 m segments), and with the hip at its forward limit
+(1.1 rad) and the knee at its straightest (-0.1 rad) the foot rises to about 2.27 - 1.13 cos(1.1)
+- 1.13 cos(1.0) = 1.14 m, below a 1.4 m stump top; with the knee tucked for clearance it rises even
+less.  A walker can therefore neither step over nor onto such a stump and the hull meets it first.
+The figure the issue asks for (a return heatmap of a reference policy over the test grid) needs
+trained students and waits for them; this flat-ground gait is not that reference policy.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+SWING, REACH, PUSH = 0, 1, 2
+
+
+@dataclass(frozen=True)
+class GaitParams:
+    """Joint angles in radians (knee angles are the joint's own, not the observation's +1 offset);
+    speeds ``vmax`` and ``v_ref`` in the observation's horizontal-velocity units (0.12 x m/s)."""
+
+    hip_swing: float = 0.914
+    knee_tuck: float = -1.594
+    knee_land: float = -1.024
+    hip_land: float = 0.114
+    behind: float = -0.088
+    knee_push: float = -0.119
+    push_done: float = -0.118
+    vmax: float = 0.177
+    ramp: float = 0.07
+    kp_hip: float = 1.202
+    kd_hip: float = 0.43
+    kp_knee: float = 3.425
+    kd_knee: float = 0.126
+    k_pitch: float = 1.496
+    k_omega: float = 1.348
+    k_vy: float = 7.171
+    start_knee: float = -1.164
+    min_swing: float = -0.035
+    scale: float = 0.655
+    v_ref: float = 0.52
+    k_place: float = 0.084
+    k_lean: float = 0.068
+
+
+DEFAULT = GaitParams()
+
+
+class ScriptedGait:
+    """Stateful policy for classic_bipedal; call :meth:`reset` at the start of every episode."""
+
+    OBS_SIZE = 24
+
+    def __init__(self, params: GaitParams = DEFAULT, **overrides: float):
+        self.params = replace(params, **overrides) if overrides else params
+        self.reset()
+
+    def reset(self) -> None:
+        self.swing = 0
+        self.phase = SWING
+        self.stance_knee = self.params.start_knee
+
+    def __call__(self, obs) -> np.ndarray:
+        p = self.params
+        o = np.asarray(obs, dtype=np.float64)
+        if o.shape != (self.OBS_SIZE,):
+            raise ValueError(f"the scripted gait drives classic_bipedal: expected {self.OBS_SIZE} observations, "
+                             f"got shape {o.shape}")
+        hull_angle, hull_rate, vx, vy = o[0], o[1], o[2], o[3]
+        hip, hip_speed = (o[4], o[9]), (o[5], o[10])
+        knee, knee_speed = (o[6] - 1.0, o[11] - 1.0), (o[7], o[12])
+        contact = (o[8] > 0.5, o[13] > 0.5)
+        s, t = self.swing, 1 - self.swing
+        hip_target: list[float | None] = [None, None]
+        knee_target: list[float | None] = [None, None]
+        too_fast = max(0.0, vx - p.v_ref)
+
+        # The phases fall through: one call may run several when their exit conditions already hold.
+        if self.phase == SWING:
+            hip_target[s], knee_target[s] = p.hip_swing, p.knee_tuck
+            rate = p.ramp * (2.0 if vx > p.vmax else 1.0)
+            self.stance_knee = max(self.stance_knee - rate, p.knee_land)
+            knee_target[t] = self.stance_knee
+            if hip[t] < p.behind and hip[s] > p.min_swing:
+                self.phase = REACH
+        if self.phase == REACH:
+            hip_target[s] = p.hip_land + p.k_place * too_fast
+            knee_target[s], knee_target[t] = p.knee_land, self.stance_knee
+            if contact[s]:
+                self.phase = PUSH
+                self.stance_knee = max(knee[s], p.knee_land)
+        if self.phase == PUSH:
+            knee_target[s], knee_target[t] = self.stance_knee, p.knee_push
+            if knee[t] > p.push_done or vx > 1.2 * p.vmax:
+                self.phase, self.swing = SWING, t
+
+        action = np.zeros(4)
+        level = p.k_pitch * (hull_angle - p.k_lean * too_fast) + p.k_omega * hull_rate
+        for leg in (0, 1):
+            if hip_target[leg] is not None:
+                action[2 * leg] = p.kp_hip * (hip_target[leg] - hip[leg]) - p.kd_hip * hip_speed[leg]
+            if knee_target[leg] is not None:
+                action[2 * leg + 1] = p.kp_knee * (knee_target[leg] - knee[leg]) - p.kd_knee * knee_speed[leg]
+            action[2 * leg] += level
+            action[2 * leg + 1] -= p.k_vy * vy
+        return np.clip(p.scale * action, -1.0, 1.0).astype(np.float32)
+
+
+def run_episode(env, seed: int | None = None, task: dict | None = None, gait: ScriptedGait | None = None) -> dict:
+    """One episode of the gait on ``env`` (a classic_bipedal StumpTracksEnv); returns its summary."""
+    gait = gait or ScriptedGait()
+    gait.reset()
+    obs, info = env.reset(seed=seed, options={"task": task} if task else None)
+    episodic_return, terminated, truncated = 0.0, False, False
+    while not (terminated or truncated):
+        obs, reward, terminated, truncated, info = env.step(gait(obs))
+        episodic_return += reward
+    return {"return": episodic_return, "steps": info["steps"], "x": info["x"], "terminated": terminated,
+            "truncated": truncated, "success": bool(info["success"]), "fell": terminated and reward == -100.0}
+
+
+__all__ = ["GaitParams", "DEFAULT", "ScriptedGait", "run_episode"]
