@@ -41,8 +41,10 @@ its hips are 2.27 m above the ground (two 1.13 m segments), and with the hip at 
 (1.1 rad) and the knee at its straightest (-0.1 rad) the foot rises to about 2.27 - 1.13 cos(1.1)
 - 1.13 cos(1.0) = 1.14 m, below a 1.4 m stump top; with the knee tucked for clearance it rises even
 less.  A walker can therefore neither step over nor onto such a stump and the hull meets it first.
-The figure the issue asks for (a return heatmap of a reference policy over the test grid) needs
-trained students and waits for them; this flat-ground gait is not that reference policy.
+``python -m benchmark.calibration`` draws this gait's return over the 100-task test grid
+(``docs/calibration_scripted_gait.png``): it masters the stump-free column and a few low-stump
+tasks, and fails everywhere else, since it never learned to clear an obstacle.  The same heatmap
+for a trained student is the benchmark's job.
 """
 
 from __future__ import annotations
