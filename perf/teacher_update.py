@@ -15,7 +15,9 @@ durations.
 Part 2, through the daemon: a client drives the same teacher over zenoh and the longest single
 request (sample or report round trip) is reported as ``max_request_wait_ms``, once as fast as the
 client can go and once with a student whose episodes take ``--paced-episode-ms``.  A request can
-only wait for a fit when episodes come faster than ``fit time / fit_lag``.
+only wait for a fit when episodes come faster than ``fit time / fit_lag``.  The teacher's own
+record of how long installs waited for their fit (``describe()``: ``fit_wait_max_ms``) separates
+those waits from the machine's scheduling noise.
 """
 
 from __future__ import annotations
@@ -61,10 +63,13 @@ class TimedPool:
 class _Unwrap:
     def __init__(self, future, durations):
         self.future, self.durations = future, durations
+        self.recorded = False
 
     def result(self, timeout=None):
         value, seconds = self.future.result(timeout)
-        self.durations.append(seconds)
+        if not self.recorded:
+            self.durations.append(seconds)
+            self.recorded = True
         return value
 
     def done(self) -> bool:
@@ -150,10 +155,13 @@ def through_daemon(teacher_name: str, episodes: int, seed: int, episode_s: float
                 client.report_episode(task, result.episodic_return, success=result.success)
                 t3 = time.perf_counter()
                 waits += [t1 - t0, t3 - t2]
+            teacher_state = client.describe()["teacher"]["state"]
     finally:
         stop_daemon(daemon)
     waits_ms = np.array(waits) * 1e3
-    return {"max_ms": round(float(waits_ms.max()), 2), "p99_ms": round(float(np.percentile(waits_ms, 99)), 3),
+    return {"fit_wait_max_ms": teacher_state.get("fit_wait_max_ms"),
+            "fit_waits_over_2ms": teacher_state.get("fit_waits_over_2ms"),
+            "max_ms": round(float(waits_ms.max()), 2), "p99_ms": round(float(np.percentile(waits_ms, 99)), 3),
             "over_2ms": int((waits_ms > 2.0).sum()), "requests": len(waits)}
 
 
@@ -177,6 +185,9 @@ def main(argv: list[str] | None = None) -> int:
     result.update(max_request_wait_ms=fast["max_ms"], request_p99_ms=fast["p99_ms"],
                   requests_over_2ms=fast["over_2ms"], paced_episode_ms=args.paced_episode_ms,
                   max_request_wait_ms_paced=paced["max_ms"], requests_over_2ms_paced=paced["over_2ms"],
+                  daemon_fit_wait_max_ms=fast["fit_wait_max_ms"], daemon_fit_waits_over_2ms=fast["fit_waits_over_2ms"],
+                  daemon_fit_wait_max_ms_paced=paced["fit_wait_max_ms"],
+                  daemon_fit_waits_over_2ms_paced=paced["fit_waits_over_2ms"],
                   daemon_requests=fast["requests"], target_update_mean_us=300, target_max_request_wait_ms=2)
     print(json.dumps(result))
     return 0

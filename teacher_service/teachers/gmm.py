@@ -20,6 +20,7 @@ as in the original algorithm.
 
 from __future__ import annotations
 
+import time
 import warnings
 from concurrent.futures import Future
 from dataclasses import dataclass
@@ -149,6 +150,8 @@ class GMMTeacher(Teacher):
         self.episodes = 0
         self.n_fits = 0
         self._pending: _PendingFit | None = None
+        self.fit_wait_max_ms = 0.0
+        self.fit_waits_over_2ms = 0
         self._set_fit(None)
 
     # ------------------------------------------------------------------ what subclasses provide
@@ -182,12 +185,17 @@ class GMMTeacher(Teacher):
 
     def _install(self) -> None:
         pending, self._pending = self._pending, None
+        started = time.perf_counter()
         try:
             fit = pending.future.result()
         except Exception:  # e.g. a broken process pool: the fit is pure, so compute it here instead
             fit = fit_gmm_by_aic(pending.data, self.hp["max_k"], pending.seed)
         self._set_fit(fit)
         self.n_fits += 1
+        # Wall-clock diagnostics for describe(), deliberately not part of the (deterministic) state.
+        waited_ms = (time.perf_counter() - started) * 1e3
+        self.fit_wait_max_ms = max(self.fit_wait_max_ms, waited_ms)
+        self.fit_waits_over_2ms += waited_ms > 2.0
 
     # ------------------------------------------------------------------ sampling
 
@@ -240,6 +248,8 @@ class GMMTeacher(Teacher):
             "bootstrapping": self.gmm is None,
             "n_fits": self.n_fits,
             "fit_pending": self._pending is not None,
+            "fit_wait_max_ms": round(self.fit_wait_max_ms, 3),
+            "fit_waits_over_2ms": self.fit_waits_over_2ms,
             "dims": dims,
             "gmm": None,
         }
