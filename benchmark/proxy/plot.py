@@ -1,7 +1,7 @@
 """Bar chart of a proxy benchmark: one panel per challenge, bars per teacher grouped by level.
 
-Error bars are the sample std; a star above a bar marks a significant difference from Random
-(Welch, p < 0.05).  matplotlib is imported here only, with the Agg backend (no display needed).
+Error bars are the sample std; an arrow above a bar marks a significant difference from Random
+(Welch, p < 0.05): up when above Random, down when below.  matplotlib is imported here only, with the Agg backend (no display needed).
 """
 
 from __future__ import annotations
@@ -24,6 +24,7 @@ def plot_bars(summary: Mapping[str, Any], challenges: Sequence[str], levels: Seq
     width = 0.8 / max(1, len(teachers))
     fig, axes = plt.subplots(1, len(challenges), figsize=(3.6 * len(challenges) + 1.5, 4.2), sharey=True,
                              squeeze=False)
+    top = 0.0
     for ax, challenge in zip(axes[0], challenges):
         for t_index, teacher in enumerate(teachers):
             xs, means, stds, stars = [], [], [], []
@@ -39,15 +40,17 @@ def plot_bars(summary: Mapping[str, Any], challenges: Sequence[str], levels: Seq
                    label=teacher_label(teacher) if challenge == challenges[0] else None)
             for x, m, s, star in zip(xs, means, stds, stars):
                 if star:
-                    ax.text(x, m + s + 1, "*", ha="center", va="bottom", fontsize=11)
+                    ax.text(x, m + s + 1, "↑" if star == "above" else "↓", ha="center", va="bottom", fontsize=9)
+                top = max(top, m + s)
         ax.set_title(CHALLENGES[challenge].label if challenge in CHALLENGES else challenge)
         ax.set_xticks(range(len(levels)))
         ax.set_xticklabels([f"{LEVEL_WORDS[lvl]} EK" for lvl in levels])
         ax.grid(axis="y", alpha=0.3)
     axes[0][0].set_ylabel(f"% test tasks mastered after {episodes} episodes")
-    axes[0][0].set_ylim(bottom=0)
+    axes[0][0].set_ylim(0, top + 8)  # room for the arrows above the tallest error bar
     fig.legend(loc="center right", frameon=False)
-    fig.suptitle("Proxy benchmark (synthetic students); * : differs from Random, Welch p < 0.05")
+    fig.suptitle("Proxy benchmark (synthetic students): mean ± std over runs; "
+                 "↑ / ↓: above / below Random on the same challenge and level (Welch's t-test, p < 0.05)")
     fig.tight_layout(rect=(0, 0, 1 - 1.3 / fig.get_figwidth(), 0.95))
     path = Path(path)
     fig.savefig(path, dpi=110)

@@ -29,7 +29,8 @@ def test_daemon_and_in_process_paths_give_identical_runs(tmp_path):
         assert (a["percent_mastered"], a["curve"], a["mean_return"]) == (b["percent_mastered"], b["curve"],
                                                                          b["mean_return"])
         assert [e for e, _ in a["curve"]] == list(range(0, 301, 30))
-    assert report["comparison"] == {"identical": True, "runs_compared": n_runs, "mismatches": []}
+    comparison = report["comparison"]
+    assert (comparison["identical"], comparison["runs_compared"], comparison["mismatches"]) == (True, n_runs, [])
     # the runs are not all alike, so the comparison means something
     assert len({json.dumps(r["curve"]) for r in daemon}) > 2
     saved = json.loads((tmp_path / "results.json").read_text())
