@@ -57,9 +57,7 @@ def stop_daemon(daemon: DaemonProcess | None) -> None:
     try:
         daemon.terminate(timeout=15.0)
     finally:
-        daemon.kill()
-        if daemon.process is not None and daemon.process.stdout is not None:
-            daemon.process.stdout.close()
+        daemon.kill()  # also closes its stdout pipe
 
 
 def start_echo_server(namespace: str, log_path: Path, timeout: float = 30.0) -> tuple[subprocess.Popen, str]:
