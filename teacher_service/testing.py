@@ -67,3 +67,22 @@ def drive_binary(teacher: Teacher, episodes: int, start: int = 0, episode_length
         teacher.episodic_update(task, 250.0 if success else -100.0 + 50.0 * min(1.0, i / 1000), success)
     return tasks
 
+
+
+class SlowExecutor:
+    """A ``fit_executor`` that runs each call in ``pool`` after a delay, so results come back late:
+    a teacher must give the same run with it as with the inline default."""
+
+    def __init__(self, pool, delay_s: float = 0.05):
+        self.pool = pool
+        self.delay_s = delay_s
+
+    def submit(self, fn, *args):
+        return self.pool.submit(_call_after, self.delay_s, fn, *args)
+
+
+def _call_after(delay_s: float, fn, *args):
+    import time
+
+    time.sleep(delay_s)
+    return fn(*args)

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import multiprocessing
-import time
 from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
@@ -12,6 +11,7 @@ import pytest
 from teacher_service.knowledge import ExpertKnowledge
 from teacher_service.spaces import BUILTIN_SPACES
 from teacher_service.state import pack_state, state_digest, unpack_state
+from teacher_service.testing import SlowExecutor
 from teacher_service.teachers import HyperparameterError, make_teacher
 
 SPACE = BUILTIN_SPACES["stump_tracks"]
@@ -28,19 +28,6 @@ def step(teacher, i: int) -> np.ndarray:
     return task
 
 
-class SlowExecutor:
-    """Hands fits to a process pool and returns futures that are not done yet."""
-
-    def __init__(self, pool):
-        self.pool = pool
-
-    def submit(self, fn, *args):
-        return self.pool.submit(_slow_call, fn, *args)
-
-
-def _slow_call(fn, *args):
-    time.sleep(0.05)
-    return fn(*args)
 
 
 @pytest.mark.parametrize("name", ["alp_gmm", "covar_gmm"])

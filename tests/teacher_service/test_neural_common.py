@@ -24,6 +24,7 @@ from teacher_service.curriculum import Curriculum, CurriculumConfigError  # noqa
 from teacher_service.local import LocalTeacher  # noqa: E402
 from teacher_service.state import pack_state, state_digest, unpack_state  # noqa: E402
 from teacher_service.store import DaemonStore  # noqa: E402
+from teacher_service.testing import SlowExecutor
 from teacher_service.teachers import TEACHERS  # noqa: E402
 from teacher_service.teachers import torch_utils as tu  # noqa: E402
 from teacher_service.teachers.torch_utils import OffPathStep, TorchUnavailableError  # noqa: E402
@@ -187,19 +188,6 @@ def test_off_path_step_is_due_at_its_install_count_and_survives_a_broken_pool():
         step.submit((1,), 6)
 
 
-class SlowExecutor:
-    """Hands steps to a process pool and returns futures that are not done yet."""
-
-    def __init__(self, pool):
-        self.pool = pool
-
-    def submit(self, fn, *args):
-        return self.pool.submit(_slow_call, fn, *args)
-
-
-def _slow_call(fn, *args):
-    time.sleep(0.02)
-    return fn(*args)
 
 
 def test_runs_do_not_depend_on_where_or_how_fast_the_steps_run():
@@ -209,7 +197,7 @@ def test_runs_do_not_depend_on_where_or_how_fast_the_steps_run():
                              initializer=tu.mark_fit_worker) as pool:
         for name in NEURAL:
             pooled = small(name)
-            pooled.fit_executor = SlowExecutor(pool)
+            pooled.fit_executor = SlowExecutor(pool, delay_s=0.02)
             assert np.array_equal(np.array(drive_binary(pooled, 120)), np.array(inline_tasks[name])), name
             assert state_digest(pooled.state_dict()) == state_digest(inline[name].state_dict()), name
     assert inline["goal_gan"].trainings >= 1 and inline["setter_solver"].updates >= 10
