@@ -510,6 +510,14 @@ def _init_fit_worker() -> None:
         os.nice(FIT_WORKER_NICENESS)
     except (AttributeError, OSError):  # not on this platform, or not allowed
         pass
+    threading.Thread(target=_exit_with_parent, args=(os.getppid(),), name="tma-parent-watch", daemon=True).start()
+
+
+def _exit_with_parent(parent: int) -> None:
+    """A daemon killed with SIGKILL cannot shut its pool down: its workers notice and exit."""
+    while os.getppid() == parent:
+        time.sleep(0.5)
+    os._exit(0)
 
 
 def _warm_up_torch_worker() -> None:
