@@ -125,7 +125,7 @@ class TeacherDaemon:
     def start(self) -> "TeacherDaemon":
         if self.fit_workers > 0:
             self._fit_pool = ProcessPoolExecutor(self.fit_workers, mp_context=multiprocessing.get_context("spawn"),
-                                                 initializer=_init_fit_worker)
+                                                 initializer=_init_fit_worker, initargs=(os.getpid(),))
             self._fit_pool.submit(_warm_up_fit_worker)  # import sklearn now, not at the first refit
         self._restore()
         self._session = open_session(self.options)
@@ -500,7 +500,7 @@ def _warm_up_fit_worker() -> None:
     from .teachers import gmm  # noqa: F401  (imports scikit-learn in the worker)
 
 
-def _init_fit_worker() -> None:
+def _init_fit_worker(daemon_pid: int) -> None:
     """Runs in every fit worker: neural teachers' steps use one torch thread there (torch_utils), and
     the worker yields the CPU to the daemon's request handling (a lower scheduling priority)."""
     from .teachers.torch_utils import mark_fit_worker
@@ -510,7 +510,8 @@ def _init_fit_worker() -> None:
         os.nice(FIT_WORKER_NICENESS)
     except (AttributeError, OSError):  # not on this platform, or not allowed
         pass
-    threading.Thread(target=_exit_with_parent, args=(os.getppid(),), name="tma-parent-watch", daemon=True).start()
+    # The daemon's pid is passed in: it may already be gone by the time this worker has started.
+    threading.Thread(target=_exit_with_parent, args=(daemon_pid,), name="tma-parent-watch", daemon=True).start()
 
 
 def _exit_with_parent(parent: int) -> None:
