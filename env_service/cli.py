@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import logging
-import signal
 import sys
 
 DEFAULT_ENV_LISTEN = "tcp/127.0.0.1:7448"  # the teacher daemon's default is 7447
@@ -55,21 +54,9 @@ def cmd_serve(args: argparse.Namespace) -> int:
     except ValueError as exc:
         print(f"tma env serve: {exc}", file=sys.stderr)
         return 2
-    for sig in (signal.SIGTERM, signal.SIGINT):
-        signal.signal(sig, lambda *_: worker.request_stop())
-    try:
-        worker.start()
-    except Exception as exc:
-        print(f"tma env serve: cannot start: {exc}", file=sys.stderr)
-        worker.stop()
-        return 1
-    try:
-        print(f"env worker {worker.worker_id} ready", flush=True)
-        while not worker.wait(0.5):
-            pass
-    finally:
-        worker.stop()
-    return 0
+    from protocol.service_process import serve_until_signalled
+
+    return serve_until_signalled(worker, "tma env serve", lambda: f"env worker {worker.worker_id} ready")
 
 
 def cmd_video(args: argparse.Namespace) -> int:

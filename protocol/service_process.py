@@ -89,3 +89,31 @@ class ServiceProcess:
 
     def __exit__(self, *exc: object) -> None:
         self.terminate()
+
+
+def serve_until_signalled(service, prog: str, ready_line, on_started=None) -> int:
+    """Run a service object (``start``, ``stop``, ``wait``, ``request_stop``) from a CLI command.
+
+    SIGTERM and SIGINT stop it cleanly.  ``on_started()`` runs once it serves; then ``ready_line()``
+    is printed (what :class:`ServiceProcess` waits for).  Returns the exit code: 1 if it cannot start.
+    """
+    import signal as _signal
+    import sys
+
+    for sig in (_signal.SIGTERM, _signal.SIGINT):
+        _signal.signal(sig, lambda *_: service.request_stop())
+    try:
+        service.start()
+    except Exception as exc:
+        print(f"{prog}: cannot start: {exc}", file=sys.stderr)
+        service.stop()
+        return 1
+    try:
+        if on_started is not None:
+            on_started()
+        print(ready_line(), flush=True)
+        while not service.wait(0.5):
+            pass
+    finally:
+        service.stop()
+    return 0

@@ -5,11 +5,11 @@ from __future__ import annotations
 import argparse
 import json
 import logging
-import signal
 import sys
 from typing import Any, Sequence
 
 from protocol.messages import CreateSpec
+from protocol.service_process import serve_until_signalled
 from protocol.session import DEFAULT_ENDPOINT, SessionOptions
 
 from .knowledge import KnowledgeLevel
@@ -131,20 +131,6 @@ def cmd_serve(args: argparse.Namespace) -> int:
     except ValueError as exc:
         print(f"tma teacher serve: {exc}", file=sys.stderr)
         return 2
-    for sig in (signal.SIGTERM, signal.SIGINT):
-        signal.signal(sig, lambda *_: daemon.request_stop())
-    try:
-        daemon.start()
-    except Exception as exc:
-        print(f"tma teacher serve: cannot start: {exc}", file=sys.stderr)
-        daemon.stop()
-        return 1
-    try:
-        if initial is not None:
-            daemon.ensure_curriculum(args.curriculum, initial)
-        print(f"teacher daemon {daemon.daemon_id} ready", flush=True)
-        while not daemon.wait(0.5):
-            pass
-    finally:
-        daemon.stop()
-    return 0
+    on_started = (lambda: daemon.ensure_curriculum(args.curriculum, initial)) if initial is not None else None
+    return serve_until_signalled(daemon, "tma teacher serve", lambda: f"teacher daemon {daemon.daemon_id} ready",
+                                 on_started)
