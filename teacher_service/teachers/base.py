@@ -2,11 +2,16 @@
 
 A teacher is a plain object: it never performs I/O and never knows about the bus.  The daemon (or
 an in-process :class:`teacher_service.curriculum.Curriculum`) is what binds it to students.
+
+This module also owns :class:`InlineExecutor`, the default ``fit_executor``, and
+:class:`InstallWaits`, the wall-clock record every teacher with deferred results (GMM refits,
+neural training steps) keeps of how long its updates waited for a result to be installed.
 """
 
 from __future__ import annotations
 
 import math
+import time
 from abc import ABC, abstractmethod
 from concurrent.futures import Future
 from dataclasses import dataclass
@@ -69,6 +74,52 @@ class InlineExecutor:
         return future
 
 
+SLOW_INSTALL_MS = 2.0  # the daemon's budget for a request stalled by a deferred result
+
+
+class InstallWaits:
+    """How long a teacher's updates waited for deferred results (model fits, training steps).
+
+    A teacher that sends work to its ``fit_executor`` and installs the result a fixed number of
+    episodes later takes that result through :meth:`result`, which times the wait: zero when the
+    work finished in time, else the time the update (and so, in the daemon, every request queued
+    behind it) stood still.  Kept per teacher object: ``installs``, the longest wait, the number of
+    waits over :data:`SLOW_INSTALL_MS` and their total.
+
+    Wall-clock diagnostics depend on the machine, not on the events, so they are deliberately not
+    part of the teacher's state: never saved, restored or digested; ``describe()`` reports them
+    (:meth:`describe`).
+    """
+
+    def __init__(self) -> None:
+        self.installs = 0
+        self.total_s = 0.0
+        self.max_ms = 0.0
+        self.over_2ms = 0
+
+    def result(self, future: Any, compute: Callable[[], Any]) -> Any:
+        """``future.result()``, timed; if the future failed (e.g. a broken process pool), the work
+        is pure, so ``compute()`` does it here instead (also counted as waiting)."""
+        started = time.perf_counter()
+        try:
+            value = future.result()
+        except Exception:
+            value = compute()
+        self.record(time.perf_counter() - started)
+        return value
+
+    def record(self, seconds: float) -> None:
+        waited_ms = seconds * 1e3
+        self.installs += 1
+        self.total_s += seconds
+        self.max_ms = max(self.max_ms, waited_ms)
+        self.over_2ms += waited_ms > SLOW_INSTALL_MS
+
+    def describe(self) -> dict[str, Any]:
+        return {"installs": self.installs, "install_wait_max_ms": round(self.max_ms, 3),
+                "install_waits_over_2ms": self.over_2ms, "install_wait_total_ms": round(self.total_s * 1e3, 3)}
+
+
 class Teacher(ABC):
     """A curriculum algorithm over a bounded task space.
 
@@ -78,7 +129,8 @@ class Teacher(ABC):
 
     ``fit_executor`` is where a teacher may send expensive pure computations (model fits) to be
     run off the caller's thread; the daemon replaces the inline default with a process pool.  A
-    teacher must stay deterministic whichever executor it is given.
+    teacher must stay deterministic whichever executor it is given.  ``install_waits`` records how
+    long it waited for those results (:class:`InstallWaits`; not part of the state).
     """
 
     name: ClassVar[str]
@@ -95,6 +147,7 @@ class Teacher(ABC):
         self.seed = seed
         self.rng = np.random.default_rng(seed)
         self.hp = self.validate_hyperparameters(hyperparameters)
+        self.install_waits = InstallWaits()
 
     @classmethod
     def validate_hyperparameters(cls, given: Mapping[str, Any]) -> dict[str, Any]:

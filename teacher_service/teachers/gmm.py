@@ -15,12 +15,13 @@ its ``fit_executor`` (the daemon gives it a process pool; by default it runs inl
 mixture is installed after exactly ``fit_lag`` more episodes, whatever the wall-clock timing (the
 update that reaches that point waits for the fit if it is not done yet).  So a run depends only on
 its seed and its events, never on how fast the fit was; ``fit_lag=0`` installs the mixture at once,
-as in the original algorithm.
+as in the original algorithm.  How long installs waited for their fit is recorded in the teacher's
+``install_waits`` (``base.InstallWaits``, wall-clock diagnostics outside the state) and shown by
+``describe()``.
 """
 
 from __future__ import annotations
 
-import time
 import warnings
 from concurrent.futures import Future
 from dataclasses import dataclass
@@ -150,8 +151,6 @@ class GMMTeacher(Teacher):
         self.episodes = 0
         self.n_fits = 0
         self._pending: _PendingFit | None = None
-        self.fit_wait_max_ms = 0.0
-        self.fit_waits_over_2ms = 0
         self._set_fit(None)
 
     # ------------------------------------------------------------------ what subclasses provide
@@ -185,17 +184,11 @@ class GMMTeacher(Teacher):
 
     def _install(self) -> None:
         pending, self._pending = self._pending, None
-        started = time.perf_counter()
-        try:
-            fit = pending.future.result()
-        except Exception:  # e.g. a broken process pool: the fit is pure, so compute it here instead
-            fit = fit_gmm_by_aic(pending.data, self.hp["max_k"], pending.seed)
+        # A broken process pool fails the future: the fit is pure, so it is then computed here.
+        fit = self.install_waits.result(pending.future,
+                                        lambda: fit_gmm_by_aic(pending.data, self.hp["max_k"], pending.seed))
         self._set_fit(fit)
         self.n_fits += 1
-        # Wall-clock diagnostics for describe(), deliberately not part of the (deterministic) state.
-        waited_ms = (time.perf_counter() - started) * 1e3
-        self.fit_wait_max_ms = max(self.fit_wait_max_ms, waited_ms)
-        self.fit_waits_over_2ms += waited_ms > 2.0
 
     # ------------------------------------------------------------------ sampling
 
@@ -248,8 +241,7 @@ class GMMTeacher(Teacher):
             "bootstrapping": self.gmm is None,
             "n_fits": self.n_fits,
             "fit_pending": self._pending is not None,
-            "fit_wait_max_ms": round(self.fit_wait_max_ms, 3),
-            "fit_waits_over_2ms": self.fit_waits_over_2ms,
+            **self.install_waits.describe(),
             "dims": dims,
             "gmm": None,
         }

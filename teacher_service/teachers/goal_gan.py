@@ -29,6 +29,7 @@ Choices where the description leaves room, documented here:
   later (it runs twice as many iterations); until then goals come from the initial Gaussian that
   the pretraining fits.  With ``train_lag=0`` it runs in the constructor, as in the original.
   The generator is evaluated in numpy when sampling, so the request path never runs torch.
+  ``describe()`` reports how long installs waited for their training (``install_waits``).
 """
 
 from __future__ import annotations
@@ -172,7 +173,7 @@ class GoalGAN(Teacher):
         self.pretrained = self.hp["pretrain_iters"] == 0
         self.last_labels: dict[str, float] | None = None
         self.last_losses: dict[str, float] | None = None
-        self._step = OffPathStep(train_gan)
+        self._step = OffPathStep(train_gan, self.install_waits)
         if not self.pretrained:
             samples = space.clip(self.rng.normal(knowledge.initial.mean, knowledge.initial.std,
                                                  size=(self.hp["pretrain_samples"], ndim)))
@@ -323,6 +324,7 @@ class GoalGAN(Teacher):
             "trainings": self.trainings,
             "skipped_trainings": self.skipped_trainings,
             "training_pending": self._step.pending,
+            **self.install_waits.describe(),
             "labelled_since_training": len(self.labelled),
             "goals_awaiting_results": sum(len(p) for p in self.pending.values()),
             "queued_repeats": len(self.queue),

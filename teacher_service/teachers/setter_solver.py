@@ -25,7 +25,8 @@ Choices where the description leaves room, documented here:
   tasks the judge deems 50% feasible);
 * the steps run off the request path (``torch_utils.OffPathStep``) and are used ``train_lag``
   episodes after the n-th episode (0: at once, the original timing); sampling evaluates the
-  setter in numpy (:func:`numpy_setter_forward`), so the request path never runs torch;
+  setter in numpy (:func:`numpy_setter_forward`), so the request path never runs torch, and
+  ``describe()`` reports how long installs waited for their step (``install_waits``);
 * ``describe()`` reports the losses of the last step and the judge's accuracy on that step's
   episodes, measured before its update.
 """
@@ -258,7 +259,7 @@ class SetterSolver(Teacher):
         self.episodes = 0
         self.updates = 0
         self.last_step: dict[str, Any] | None = None
-        self._step = OffPathStep(setter_solver_step)
+        self._step = OffPathStep(setter_solver_step, self.install_waits)
 
     def _set_nets(self, nets: dict[str, Any]) -> None:
         self._nets = nets
@@ -345,6 +346,7 @@ class SetterSolver(Teacher):
             "episodes": self.episodes,
             "episodes_since_step": len(self.batch),
             "step_pending": self._step.pending,
+            **self.install_waits.describe(),
             "tasks_awaiting_results": sum(len(r) for r in self.pending.values()),
             "last_step": None if self.last_step is None else dict(self.last_step),
         }

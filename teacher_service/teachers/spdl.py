@@ -32,7 +32,8 @@ Where the numbers come from (documented choices):
   used.  ``describe()`` says which (``value_source``).  ``value_wait=0`` never waits;
 * the update runs off the request path (``torch_utils.OffPathStep``) and is used ``train_lag``
   episodes later (0: at once); episodes finished meanwhile count for the next update, with the
-  density q_i of the distribution that sampled them;
+  density q_i of the distribution that sampled them; ``describe()`` reports how long installs
+  waited for their update (``install_waits``);
 * at most 4096 episodes are kept per update (the most recent); an update with none is skipped;
 * a task given to the student is the Gaussian's draw clipped to the bounds, but the update uses
   the draw itself (and its density): J is then an exact importance-sampling estimate of
@@ -337,7 +338,7 @@ class SPDL(Teacher):
         self._awaiting: dict[str, Any] | None = None
         self.value_source: str | None = None
         self.last_update: dict[str, Any] | None = None
-        self._step = OffPathStep(spdl_step)
+        self._step = OffPathStep(spdl_step, self.install_waits)
 
     # ------------------------------------------------------------------ the distribution
 
@@ -578,6 +579,7 @@ class SPDL(Teacher):
             "buffer_size": len(self.buffer),
             "waiting_for_values": self._awaiting is not None,
             "update_pending": self._step.pending,
+            **self.install_waits.describe(),
             "value_source": self.value_source,
             "values_from_student": None if self.last_update is None else bool(self.last_update["values_from_student"]),
             "last_update": None if self.last_update is None else dict(self.last_update),

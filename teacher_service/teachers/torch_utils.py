@@ -22,13 +22,16 @@ optimiser state, data, a seed) returning numpy outputs.  A teacher submits it to
 ``fit_executor`` (the daemon's process pool; inline by default) and installs the result after a
 fixed number of episodes (``train_lag``), waiting for it then if it is not done.  Results therefore
 depend only on the events a teacher saw, never on how fast the step ran; the step's inputs are part
-of the teacher state, so a restored teacher simply submits it again.
+of the teacher state, so a restored teacher simply submits it again.  Each install is timed into
+the teacher's ``install_waits`` (``base.InstallWaits``, the same record the GMM teachers keep), which
+the teachers' ``describe()`` reports: the wait is what a training step cost the request path.
 
 Threads: torch's intra-op thread count is process-wide, so a teacher never sets it where it
 runs.  On a busy machine torch's thread pool makes these tiny operations 1000x slower (11 ms for
 a 100 x 128 tanh with 2 threads on 2 loaded cores, 6 us with one), so the daemon's fit workers,
 processes that only run such steps, call :func:`mark_fit_worker` and the steps then use one thread
-there (:func:`fit_worker_threads`).  Inline (no pool) a step uses whatever the process has set.
+there (:func:`fit_worker_threads`, which also imports what torch's optimisers would import on the
+first step).  Inline (no pool) a step uses whatever the process has set.
 The thread count does not change the results (a test checks inline against a pool worker).
 """
 
@@ -38,6 +41,8 @@ from concurrent.futures import Future
 from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
+
+from .base import InstallWaits
 
 TORCH_HINT = "pip install .[torch]"
 _SEED_LIMIT = 2**63 - 1
@@ -74,9 +79,14 @@ def mark_fit_worker() -> None:
 
 
 def fit_worker_threads() -> None:
-    """In a fit worker, run torch on one thread; elsewhere leave the process's setting alone."""
+    """In a fit worker, run torch on one thread; elsewhere leave the process's setting alone.
+
+    In a fit worker it also imports ``torch._dynamo``, which torch's optimisers import on their
+    first construction: 0.7 to 1.2 s on a loaded 2-core machine, which the first training step, and
+    so the first install, would otherwise pay (the daemon calls this when it warms a worker up)."""
     if _FIT_WORKER:
         import torch
+        import torch._dynamo  # noqa: F401  (a dictionary look-up once imported)
 
         if torch.get_num_threads() != 1:
             torch.set_num_threads(1)
@@ -239,11 +249,14 @@ class OffPathStep:
     ``fn`` must be a module-level function (picklable, for a process pool) of plain numpy/python
     arguments that does not use global RNG state.  The future is created lazily (``poll``), so a
     step restored from a snapshot, or created before the daemon hands the teacher its pool, is
-    submitted to the right executor on the teacher's next call.
+    submitted to the right executor on the teacher's next call.  :meth:`take` times how long it
+    waited for the result into ``waits`` (the owning teacher's ``install_waits``; a record of its
+    own if none is given), which is not part of :meth:`state`.
     """
 
-    def __init__(self, fn: Callable[..., Any]):
+    def __init__(self, fn: Callable[..., Any], waits: InstallWaits | None = None):
         self.fn = fn
+        self.waits = waits if waits is not None else InstallWaits()
         self.args: tuple | None = None
         self.install_at = 0
         self.tag: Any = None
@@ -276,14 +289,13 @@ class OffPathStep:
         return self.args is not None and count >= self.install_at
 
     def take(self, executor: Any) -> Any:
-        """The step's result (waiting for it if needed); the step is no longer pending after this."""
+        """The step's result (waiting for it if needed, the wait timed into ``waits``); the step is no
+        longer pending after this."""
         self.poll(executor)
         args, future = self.args, self._future
         self.args, self._future = None, None
-        try:
-            return future.result()
-        except Exception:  # e.g. a broken or shut-down pool: the step is pure, so compute it here
-            return self.fn(*args)
+        # A broken or shut-down pool fails the future: the step is pure, so it is then computed here.
+        return self.waits.result(future, lambda: self.fn(*args))
 
     def state(self) -> dict[str, Any] | None:
         if self.args is None:
