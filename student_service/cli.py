@@ -65,6 +65,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     tr.add_argument("--device", default="auto", help="auto (CUDA when available), cpu, cuda, cuda:1, ...")
     tr.add_argument("--threads", type=int, default=None, help="torch CPU threads")
     tr.add_argument("--no-progress", action="store_true")
+    tr.add_argument("--run-info", metavar="JSON", default=None,
+                    help="a JSON object stored in the run's config.json (tma bench run puts the experiment there)")
+    tr.add_argument("--tensorboard", metavar="DIR", default=None,
+                    help="also write TensorBoard scalars to DIR (needs pip install '.[tensorboard]')")
     tr.set_defaults(func=cmd_train)
 
 
@@ -142,6 +146,23 @@ def cmd_train(args: argparse.Namespace) -> int:
               file=sys.stderr)
         return 2
 
+    extra_info: dict[str, Any] = {}
+    if args.run_info is not None:
+        try:
+            extra_info = json.loads(args.run_info)
+        except json.JSONDecodeError:
+            extra_info = None  # type: ignore[assignment]
+        if not isinstance(extra_info, dict):
+            print(f"tma student train: --run-info must be a JSON object, got {args.run_info!r}", file=sys.stderr)
+            return 2
+    if args.tensorboard:
+        import importlib.util
+
+        from .tensorboard import INSTALL_HINT
+        if importlib.util.find_spec("tensorboard") is None:
+            print(f"tma student train: {INSTALL_HINT}", file=sys.stderr)
+            return 2
+
     import torch
 
     from .train import CHECKPOINT, Trainer, TrainConfig, make_student
@@ -162,8 +183,13 @@ def cmd_train(args: argparse.Namespace) -> int:
             print(f"tma student train: env worker {args.env_worker!r} serves another body than --body {args.body} "
                   "(observation/action sizes differ from the evaluation envs)", file=sys.stderr)
             return 2
-    student = make_student(args.algo, train_env.observation_space, train_env.action_space, seed=args.seed,
-                           device=args.device, hyperparameters=_parse_pairs(args.hp, "--hp"))
+    try:
+        student = make_student(args.algo, train_env.observation_space, train_env.action_space, seed=args.seed,
+                               device=args.device, hyperparameters=_parse_pairs(args.hp, "--hp"))
+    except (TypeError, ValueError) as e:
+        train_env.close()
+        print(f"tma student train: {e}", file=sys.stderr)
+        return 2
     config = TrainConfig(steps=args.steps, seed=args.seed, eval_every=args.eval_every, eval_tasks=args.eval_tasks,
                          final_eval=not args.no_final_eval, reset_every=args.reset_every,
                          monitor_every=args.monitor_every, monitor_samples=args.monitor_samples,
@@ -176,10 +202,10 @@ def cmd_train(args: argparse.Namespace) -> int:
     try:
         run_info = {"env": args.env, "body": args.body, "max_episode_steps": args.max_episode_steps,
                     "env_worker": args.env_worker, "teacher_source": args.teacher or f"remote:{args.teacher_curriculum}",
-                    "device": str(student.device)}
+                    "device": str(student.device), **extra_info}
         trainer = Trainer(student, teacher, lambda: train_env, run_dir, config, test_tasks=_test_tasks(args.env),
                           resume=args.resume, run_info=run_info, make_eval_env=make_eval_env,
-                          replayable_env=not args.env_worker)
+                          replayable_env=not args.env_worker, tensorboard_dir=args.tensorboard)
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, lambda *_: trainer.request_stop())
         summary = trainer.run()

@@ -7,7 +7,7 @@ import json
 import os
 import threading
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable, Sequence
 
 
 def local_curriculum(teacher: Any) -> Any:
@@ -21,14 +21,19 @@ def local_curriculum(teacher: Any) -> Any:
 class JsonLog:
     """Append-only JSON lines; ``truncate_to`` cuts what a crashed run wrote after its checkpoint."""
 
-    def __init__(self, path: Path, truncate_to: int | None = None):
+    def __init__(self, path: Path, truncate_to: int | None = None,
+                 mirrors: Sequence[Callable[[dict[str, Any]], None]] = ()):
+        """``mirrors`` also receive every record (e.g. :class:`student_service.tensorboard.TensorBoardMirror`)."""
         self.path = path
         if truncate_to is not None and path.exists():
             os.truncate(path, truncate_to)
         self._file = open(path, "ab")
+        self._mirrors = list(mirrors)
 
     def write(self, record: dict[str, Any]) -> None:
         self._file.write(json.dumps(record, separators=(",", ":")).encode() + b"\n")
+        for mirror in self._mirrors:
+            mirror(record)
 
     def tell(self) -> int:
         self._file.flush()

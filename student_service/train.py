@@ -41,7 +41,7 @@ import json
 import threading
 import time
 from collections import OrderedDict, deque
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
@@ -70,12 +70,16 @@ def make_student(algo: str, observation_space: Any, action_space: Any, seed: int
     act_dim = int(np.prod(action_space.shape))
     hps = dict(hyperparameters or {})
     if algo == "sac":
-        from .sac import SACAgent, SACConfig
-        return SACAgent(obs_dim, act_dim, action_space.low, action_space.high, SACConfig(**hps), seed, device)
-    if algo == "ppo":
-        from .ppo import PPOAgent, PPOConfig
-        return PPOAgent(obs_dim, act_dim, action_space.low, action_space.high, PPOConfig(**hps), seed, device)
-    raise ValueError(f"unknown algorithm {algo!r}; expected 'sac' or 'ppo'")
+        from .sac import SACAgent as agent, SACConfig as config
+    elif algo == "ppo":
+        from .ppo import PPOAgent as agent, PPOConfig as config
+    else:
+        raise ValueError(f"unknown algorithm {algo!r}; expected 'sac' or 'ppo'")
+    known = {f.name for f in fields(config)}
+    unknown = sorted(set(hps) - known)
+    if unknown:
+        raise ValueError(f"unknown {algo.upper()} hyperparameter(s) {', '.join(unknown)}; known: {', '.join(sorted(known))}")
+    return agent(obs_dim, act_dim, action_space.low, action_space.high, config(**hps), seed, device)
 
 
 # ------------------------------------------------------------------------------------------ config
@@ -93,6 +97,7 @@ class TrainConfig:
     checkpoint_every: int = 100_000    # 0: only at the end
     timing_every: int = 10_000
     mastery_threshold: float = MASTERY_RETURN
+    final_record_wait_s: float = 15.0  # at the end, wait this long for incomplete curriculum records
     progress: bool = True
 
     def __post_init__(self) -> None:
@@ -131,11 +136,17 @@ class Trainer:
     def __init__(self, student: Any, teacher: Any, make_env: Callable[[], Any], run_dir: str | Path,
                  config: TrainConfig, test_tasks: Sequence[dict[str, float]] | None = None, resume: bool = False,
                  run_info: dict[str, Any] | None = None, on_step: Callable[["Trainer"], None] | None = None,
-                 make_eval_env: Callable[[], Any] | None = None, replayable_env: bool = True):
+                 make_eval_env: Callable[[], Any] | None = None, replayable_env: bool = True,
+                 tensorboard_dir: str | Path | None = None):
         """``make_env`` builds the training env (called once); ``make_eval_env`` (default: ``make_env``)
         one env per test task. ``replayable_env=False`` for an env whose RNG lives elsewhere (an env
-        worker): it is seeded by its first reset, and a resume drops the episode in progress."""
+        worker): it is seeded by its first reset, and a resume drops the episode in progress.
+        ``tensorboard_dir``: also write the log's scalars there (needs the tensorboard package)."""
         self.student, self.teacher, self.cfg = student, teacher, config
+        self._mirrors: list[Any] = []
+        if tensorboard_dir is not None:
+            from .tensorboard import TensorBoardMirror
+            self._mirrors.append(TensorBoardMirror(tensorboard_dir))
         self.make_eval_env = make_eval_env or make_env
         self.replayable = replayable_env
         self.run_dir = Path(run_dir)
@@ -177,7 +188,7 @@ class Trainer:
         else:
             if checkpoint_path.exists():
                 raise FileExistsError(f"{checkpoint_path} exists: resume it, or use another run dir")
-            self.log = JsonLog(self.run_dir / LOG, truncate_to=0)
+            self.log = JsonLog(self.run_dir / LOG, truncate_to=0, mirrors=self._mirrors)
             with open(self.run_dir / "config.json", "w") as f:
                 json.dump({**self.run_info, "train": asdict(config), "algo": getattr(student, "algo", None),
                            "student": asdict(student.cfg) if hasattr(student, "cfg") else None,
@@ -279,6 +290,7 @@ class Trainer:
                     bar.set_postfix(self._postfix(), refresh=False)
         except BaseException:
             self.log.close()  # what was logged after the last checkpoint is cut when resuming
+            self._close_mirrors()
             raise
         finally:
             if bar is not None:
@@ -287,6 +299,7 @@ class Trainer:
         self.checkpoint()
         if not interrupted and cfg.final_eval and self.test_tasks and (not cfg.eval_every or self.step % cfg.eval_every):
             self.run_eval(final=True)
+        self._wait_for_curriculum_records()
         for record in self.recorder.ready(final=True):
             self.log.write(record)
         elapsed = time.perf_counter() - started
@@ -299,10 +312,22 @@ class Trainer:
             "mean_recent_return": float(np.mean(self.recent_returns)) if self.recent_returns else None,
         }
         self.log.close()
+        self._close_mirrors()
         self.env.close()
         with open(self.run_dir / SUMMARY, "w") as f:
             json.dump(summary, f, indent=2)
         return summary
+
+    def _close_mirrors(self) -> None:
+        for mirror in self._mirrors:
+            mirror.close()
+
+    def _wait_for_curriculum_records(self) -> None:
+        """Curriculum records of a remote teacher fill from monitor messages: give the last ones up
+        to ``final_record_wait_s`` to complete before the run ends (an incomplete one is kept as such)."""
+        deadline = time.monotonic() + self.cfg.final_record_wait_s
+        while self.recorder.source == "monitor" and self.recorder.incomplete() and time.monotonic() < deadline:
+            time.sleep(0.05)
 
     def _scheduled(self) -> None:
         cfg, s = self.cfg, self.step
@@ -387,7 +412,7 @@ class Trainer:
         self.resumes = int(loop["resumes"]) + 1
         self.curve = [tuple(c) for c in loop["curve"]]  # type: ignore[misc]
         self.recent_returns.extend(loop["recent_returns"])
-        self.log = JsonLog(self.run_dir / LOG, truncate_to=int(loop["log_bytes"]))
+        self.log = JsonLog(self.run_dir / LOG, truncate_to=int(loop["log_bytes"]), mirrors=self._mirrors)
         curriculum = local_curriculum(self.teacher)
         if state["teacher"] is not None and curriculum is not None:
             if self.teacher.client_id in state["teacher"].get("clients", {}):

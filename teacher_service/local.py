@@ -4,17 +4,29 @@ A training loop written against ``sample_task`` / ``report_episode`` / ``flush``
 a remote teacher or with this one.  Both share the buffering logic (``protocol.client.BufferedTeacher``)
 and feed the same events to a :class:`Curriculum`, so for the same seed and the same calls they
 produce the same tasks.
+
+Teachers that learn from steps and value estimates (SPDL) work in-process too: ``report_steps``
+applies the records as the daemon would, and a value estimator given to ``serve_value_estimator``
+is asked synchronously whenever the teacher waits for estimates (after a report or a step batch).
+If none is given, or it fails, the teacher falls back to average returns at once, as it does on
+the bus when no student answers.
 """
 
 from __future__ import annotations
 
-from typing import Any, Mapping, Sequence
+import logging
+from typing import Any, Callable, Iterable, Mapping, Sequence
+
+import numpy as np
 
 from protocol.client import BufferedTeacher
 from protocol.errors import InvalidConfig, UnknownTask, UnknownTeacher
-from protocol.messages import CreateSpec, EpisodeReport
+from protocol.messages import CreateSpec, EpisodeReport, StepRecord
 
 from .curriculum import Curriculum, CurriculumConfigError, UnknownTaskError
+
+log = logging.getLogger(__name__)
+ValueEstimator = Callable[[np.ndarray, list], Sequence[float]]
 
 
 class LocalTeacher(BufferedTeacher):
@@ -30,6 +42,12 @@ class LocalTeacher(BufferedTeacher):
             self.curriculum = Curriculum(name, spec)
         except CurriculumConfigError as exc:
             raise (UnknownTeacher if exc.unknown_teacher else InvalidConfig)(str(exc)) from None
+        self._init_steps()
+
+    def _init_steps(self) -> None:
+        self._step_seq = 0
+        self._value_estimator: ValueEstimator | None = None
+        self.value_failures = 0
 
     @classmethod
     def from_curriculum(cls, curriculum: Curriculum, client_id: str = "local", report_batch_size: int = 1,
@@ -38,6 +56,7 @@ class LocalTeacher(BufferedTeacher):
         self = cls.__new__(cls)
         BufferedTeacher.__init__(self, client_id, report_batch_size, prefetch)
         self.curriculum = curriculum
+        self._init_steps()
         return self
 
     def _space_names(self) -> tuple[str, ...]:
@@ -54,6 +73,46 @@ class LocalTeacher(BufferedTeacher):
             raise UnknownTask(str(exc)) from None
         if event is not None:
             self.curriculum.apply(event)
+            self._answer_values()
+
+    def report_steps(self, records: Iterable[StepRecord | Mapping[str, Any]]) -> None:
+        """Apply per-step records (for teachers that use them), as the daemon does."""
+        wire = [(r if isinstance(r, StepRecord) else StepRecord(int(r["task_id"]), float(r["reward"]),
+                                                              bool(r["done"]), r.get("obs"))).to_wire()
+                for r in records]
+        if not wire:
+            return
+        for r in wire:
+            if r["obs"] is not None:
+                r["obs"] = [float(v) for v in r["obs"]]
+        self.curriculum.apply({"op": "steps", "client": self.client_id, "seq": self._step_seq, "records": wire})
+        self._step_seq += 1
+        self._answer_values()
+
+    def serve_value_estimator(self, fn: ValueEstimator) -> None:
+        """``fn(tasks, obs)`` -> one expected return per task (see ``TeacherClient.serve_value_estimator``)."""
+        self._value_estimator = fn
+
+    def _answer_values(self) -> None:
+        """Answer the teacher's pending value request at once: the estimator's values, or None
+        (no estimator, or it failed) which makes the teacher fall back, as the daemon records
+        when no student answers."""
+        request = self.curriculum.value_request()
+        if request is None:
+            return
+        values: list[float] | None = None
+        if self._value_estimator is not None:
+            obs = [None if o is None else np.asarray(o, dtype=np.float64) for o in request["obs"]]
+            try:
+                values = [float(v) for v in self._value_estimator(request["tasks"], obs)]
+                if len(values) != len(obs) or not all(np.isfinite(values)):
+                    raise ValueError(f"expected {len(obs)} finite values, got {len(values)}")
+            except Exception as exc:
+                values = None
+                self.value_failures += 1
+                log.warning("value estimator failed (%s); the teacher falls back to average returns", exc)
+        self.curriculum.apply({"op": "values", "update": request["update"], "values": values,
+                               "client": self.client_id if values is not None else None})
 
     def describe(self) -> dict[str, Any]:
         return self.curriculum.describe()

@@ -182,7 +182,7 @@ def test_unknown_algorithm_and_bad_config():
     env = PointGoalEnv()
     with pytest.raises(ValueError):
         make_student("dqn", env.observation_space, env.action_space)
-    with pytest.raises(TypeError):
+    with pytest.raises(ValueError, match="unknown SAC hyperparameter.*no_such.*known: .*batch_size"):
         make_student("sac", env.observation_space, env.action_space, hyperparameters={"no_such": 1})
     with pytest.raises(ValueError):
         TrainConfig(steps=10, eval_every=-1)
@@ -210,6 +210,26 @@ def test_spdl_gets_step_records_and_the_students_value_estimates(daemon_process,
     assert stats["step_records"] == sum(r["length"] for r in episodes)
     assert trainer.value_queries >= 1
     assert state["updates"] >= 2 and state["values_from_student"] is True, (state["last_update"], state["value_source"])
+
+
+def test_spdl_runs_in_process_with_the_students_values_and_falls_back_without_them(tmp_path):
+    hps = {"n_offset": 300, "n_step": 400, "train_lag": 0, "value_wait": 1000}
+    states = {}
+    for with_values in (True, False):
+        teacher = LocalTeacher("spdl", POINT_GOAL_SPACE, "none", hyperparameters=hps, seed=2)
+        if not with_values:
+            teacher.serve_value_estimator = lambda fn: None  # a student that offers no estimator
+        config = TrainConfig(steps=1400, eval_every=0, monitor_every=0, progress=False)
+        trainer = Trainer(tiny_student(), teacher, PointGoalEnv, tmp_path / str(with_values), config)
+        trainer.run()
+        episodes = read_log(tmp_path / str(with_values), "episode")
+        assert teacher.stats()["step_records"] == sum(r["length"] for r in episodes)  # sent with each report
+        states[with_values] = (teacher.describe()["teacher"]["state"], trainer.value_queries)
+    (state, queries), (fallback, no_queries) = states[True], states[False]
+    # updates at steps 300, 700, 1100, answered synchronously: nothing is left waiting
+    assert state["updates"] == fallback["updates"] == 3 and queries == 3 and no_queries == 0
+    assert state["values_from_student"] is True and not state["waiting_for_values"]
+    assert fallback["values_from_student"] is False and fallback["value_source"].startswith("fallback")
 
 
 def test_cli_trains_in_an_env_worker_and_resumes_by_dropping_the_open_episode(daemon_process, tmp_path):
@@ -243,3 +263,31 @@ def test_cli_trains_in_an_env_worker_and_resumes_by_dropping_the_open_episode(da
         stats = client.stats()
     assert stats["episodes"] == len(episodes) and len({e["task_id"] for e in episodes}) == len(episodes)
     assert abandoned[0]["task_id"] not in {e["task_id"] for e in episodes}
+
+
+def test_cli_rejects_bad_hyperparameters_and_run_info_in_one_line(tmp_path):
+    base = [sys.executable, "-m", "tma", "student", "train", "--teacher", "local:random", "--steps", "10",
+            "--no-progress", "--run-dir", str(tmp_path / "run")]
+    for extra, expected in ((["--hp", "no_such=1"], "unknown SAC hyperparameter(s) no_such"),
+                            (["--run-info", "[1, 2]"], "--run-info must be a JSON object")):
+        out = subprocess.run(base + extra, capture_output=True, text=True, cwd=ROOT, timeout=120)
+        lines = out.stderr.strip().splitlines()
+        assert out.returncode == 2 and len(lines) == 1 and expected in lines[0], out.stderr[-2000:]
+    assert not (tmp_path / "run" / "checkpoint.pt").exists()
+
+
+def test_tensorboard_mirror_holds_the_logged_scalars(tmp_path):
+    event_accumulator = pytest.importorskip("tensorboard.backend.event_processing.event_accumulator")
+    teacher = LocalTeacher("random", POINT_GOAL_SPACE, "low", seed=1)
+    config = TrainConfig(steps=600, eval_every=300, monitor_every=0, timing_every=300, progress=False)
+    Trainer(tiny_student(), teacher, PointGoalEnv, tmp_path / "run", config, test_tasks=GOALS,
+            tensorboard_dir=tmp_path / "tb").run()
+    acc = event_accumulator.EventAccumulator(str(tmp_path / "tb"))
+    acc.Reload()
+    evals = read_log(tmp_path / "run", "eval")
+    assert [(e.step, e.value) for e in acc.Scalars("eval/percent_mastered")] == \
+        [(e["step"], pytest.approx(e["percent_mastered"])) for e in evals]
+    episodes = read_log(tmp_path / "run", "episode")
+    assert [e.step for e in acc.Scalars("train/return")] == [e["step"] for e in episodes]
+    assert [e.value for e in acc.Scalars("train/return")] == pytest.approx([e["return"] for e in episodes], rel=1e-6)
+    assert len(acc.Scalars("timing/steps_per_s")) == 2
