@@ -10,8 +10,6 @@ cells ``mean (± std)``, ``-`` where the teacher cannot run at that level.
 
 from __future__ import annotations
 
-import math
-import warnings
 from collections import defaultdict
 from typing import Any, Iterable, Mapping, Sequence
 
@@ -20,10 +18,10 @@ import numpy as np
 from teacher_service.knowledge import KnowledgeLevel
 from teacher_service.teachers.registry import TEACHERS
 
+from ..report.stats import ALPHA, welch_p
 from .students import CHALLENGES
 
 BASELINE = "random"
-ALPHA = 0.05
 TEACHER_LABELS = {"random": "Random", "adr": "ADR", "alp_gmm": "ALP-GMM", "covar_gmm": "Covar-GMM", "riac": "RIAC",
                   "goal_gan": "GoalGAN", "spdl": "SPDL", "setter_solver": "Setter-Solver"}
 LEVEL_WORDS = {"none": "no", "low": "low", "high": "high"}
@@ -45,18 +43,6 @@ def populations(runs: Iterable[Mapping[str, Any]]) -> dict[tuple[str, str, str],
         run = record["run"]
         out[(run["challenge"], run["level"], run["teacher"])].append(float(record["percent_mastered"]))
     return dict(out)
-
-
-def welch_p(a: Sequence[float], b: Sequence[float]) -> float | None:
-    """Two-sided p-value of Welch's t-test, or None when it is undefined (n < 2, no variance)."""
-    if len(a) < 2 or len(b) < 2:
-        return None
-    from scipy.stats import ttest_ind
-
-    with warnings.catch_warnings():  # identical values in a population: scipy warns, the p-value stands
-        warnings.simplefilter("ignore", RuntimeWarning)
-        p = float(ttest_ind(a, b, equal_var=False).pvalue)
-    return None if math.isnan(p) else p
 
 
 def summarise(runs: Iterable[Mapping[str, Any]]) -> dict[str, dict[str, dict[str, dict[str, Any]]]]:
