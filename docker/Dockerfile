@@ -17,12 +17,14 @@ COPY student_service ./student_service
 COPY benchmark ./benchmark
 COPY perf ./perf
 COPY tma ./tma
-# EXTRAS: "" for the light daemon/client image, "env" to add the pymunk environments.
+# EXTRAS: "" for the light daemon/client image, "env,torch,plots" for students and reports
+# (compose.yaml builds that one). torch comes from the CPU wheel index unless TORCH_INDEX says otherwise.
 ARG EXTRAS=""
-RUN pip install --no-cache-dir ".${EXTRAS:+[$EXTRAS]}"
+ARG TORCH_INDEX=https://download.pytorch.org/whl/cpu
+RUN pip install --no-cache-dir --extra-index-url "${TORCH_INDEX}" ".${EXTRAS:+[$EXTRAS]}"
 
-RUN useradd --create-home tma && mkdir /state && chown tma /state
+RUN useradd --create-home tma && mkdir /state /runs && chown tma /state /runs
 USER tma
-VOLUME ["/state"]
+VOLUME ["/state", "/runs"]
 EXPOSE 7447
 CMD ["tma", "teacher", "serve", "--listen", "tcp/0.0.0.0:7447", "--state-dir", "/state"]

@@ -1,31 +1,44 @@
-# A teacher daemon and a synthetic student on one host.
-#   docker compose -f docker/compose.yaml up --build
-# The daemon listens inside the compose network only (no ports are published); its state lives
-# in the named volume, so `docker compose restart teacher` resumes every curriculum exactly.
+# The benchmark on one host: a teacher daemon and N student workers sharing one run directory.
+#   EXPERIMENT=stump_tracks PROFILE=quick docker compose -f docker/compose.yaml up --build --scale student=4
+#   docker compose -f docker/compose.yaml run --rm report      # tma bench report on the results
+# Each student replica runs `tma bench worker`: it takes the seeds nobody holds (a claim file per
+# seed), one after another, until none is left; `docker compose up` again resumes interrupted seeds
+# from their checkpoints and never reruns a finished one. The daemon listens inside the compose
+# network only; its state and every seed's logs live in the named volume `bench-runs`.
 name: teachmyagent
+
+x-image: &image
+  image: teachmyagent-bus
+  volumes:
+    - bench-runs:/runs
 
 services:
   teacher:
+    <<: *image
     build:
       context: ..
       dockerfile: docker/Dockerfile
-    image: teachmyagent-bus
-    command: ["tma", "teacher", "serve", "--listen", "tcp/0.0.0.0:7447", "--state-dir", "/state",
-              "--namespace", "tma-compose", "--curriculum", "compose-adr", "--teacher", "adr",
-              "--space", "stump_tracks", "--ek", "high", "--seed", "0"]
-    volumes:
-      - teacher-state:/state
+      args:
+        EXTRAS: "env,torch,plots"
+    command: ["tma", "teacher", "serve", "--listen", "tcp/0.0.0.0:7447", "--state-dir", "/runs/bench/daemon",
+              "--namespace", "tma-compose"]
     stop_signal: SIGTERM
     stop_grace_period: 20s
 
   student:
-    image: teachmyagent-bus
+    <<: *image
     depends_on:
       - teacher
-    command: ["python", "-m", "student_service.synthetic_worker", "--connect", "tcp/teacher:7447",
-              "--namespace", "tma-compose", "--curriculum", "compose-adr", "--episodes", "3000",
-              "--seed", "0"]
+    command: ["tma", "bench", "worker", "--run-dir", "/runs/bench", "--connect", "tcp/teacher:7447",
+              "--namespace", "tma-compose", "--profile", "${PROFILE:-quick}", "${EXPERIMENT:-stump_tracks}"]
+    stop_signal: SIGTERM        # the worker's student checkpoints, then exits
+    stop_grace_period: 60s
     restart: on-failure
 
+  report:
+    <<: *image
+    profiles: ["report"]
+    command: ["tma", "bench", "report", "/runs/bench", "--out", "/runs/bench/report"]
+
 volumes:
-  teacher-state:
+  bench-runs:

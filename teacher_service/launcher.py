@@ -20,10 +20,11 @@ class DaemonProcess(ServiceProcess):
 
     def __init__(self, port: int, state_dir: str | Path | None, namespace: str | None = None,
                  daemon_id: str | None = None, extra_args: Sequence[str] = (), log_path: str | Path | None = None,
-                 env: dict[str, str] | None = None):
+                 env: dict[str, str] | None = None, host: str = "127.0.0.1"):
+        """``host``: the address to listen on (``0.0.0.0`` for students on other machines)."""
         super().__init__(log_path, env)
         self.port = port
-        self.endpoint = f"tcp/127.0.0.1:{port}"
+        self.endpoint = f"tcp/{host}:{port}"
         self.state_dir = state_dir
         self.namespace = namespace
         self.daemon_id = daemon_id

@@ -1,12 +1,16 @@
-"""The compose file: parsed, checked, and its commands run as local processes (no Docker engine here)."""
+"""The compose file: parsed, checked, and its commands run as local processes (no Docker engine here):
+a daemon, two student-worker replicas sharing one run directory, then the report service."""
 
 from __future__ import annotations
 
 import json
+import os
+import re
 import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 import yaml
 
 from teacher_service.launcher import free_tcp_port
@@ -15,45 +19,65 @@ ROOT = Path(__file__).resolve().parents[1]
 COMPOSE = yaml.safe_load((ROOT / "docker" / "compose.yaml").read_text())
 
 
-def localise(command: list[str], port: int, state: Path) -> list[str]:
-    """The same command as a local process: loopback instead of the compose network, a temp state dir."""
-    swap = {"tcp/0.0.0.0:7447": f"tcp/127.0.0.1:{port}", "tcp/teacher:7447": f"tcp/127.0.0.1:{port}",
-            "/state": str(state)}
-    out = [swap.get(arg, arg) for arg in command]
+def localise(command: list[str], port: int, runs: Path, variables: dict[str, str]) -> list[str]:
+    """The same command as a local process: loopback instead of the compose network, a temp dir
+    for the volume, compose's ``${VAR:-default}`` interpolation done here."""
+    def interpolate(arg: str) -> str:
+        return re.sub(r"\$\{(\w+):-([^}]*)\}", lambda m: variables.get(m.group(1), m.group(2)), arg)
+
+    swap = {"tcp/0.0.0.0:7447": f"tcp/127.0.0.1:{port}", "tcp/teacher:7447": f"tcp/127.0.0.1:{port}"}
+    out = [swap.get(arg, interpolate(arg).replace("/runs/", f"{runs}/")) for arg in command]
     if out[0] == "tma":
         out = [sys.executable, "-m", "tma", *out[1:]]
-    elif out[0] == "python":
-        out = [sys.executable, *out[1:]]
     return out
 
 
-def test_compose_file_declares_a_daemon_and_a_student_from_one_image():
+def test_compose_file_declares_a_daemon_student_replicas_and_a_report_from_one_image():
     services = COMPOSE["services"]
-    assert set(services) == {"teacher", "student"}
+    assert set(services) == {"teacher", "student", "report"}
     assert services["teacher"]["build"]["dockerfile"] == "docker/Dockerfile"
-    assert (ROOT / services["teacher"]["build"]["dockerfile"]).exists()
-    assert services["student"]["image"] == services["teacher"]["image"]
-    assert "teacher-state:/state" in services["teacher"]["volumes"]
+    assert "torch" in services["teacher"]["build"]["args"]["EXTRAS"]
+    assert {s["image"] for s in services.values()} == {"teachmyagent-bus"}
+    assert all(s["volumes"] == ["bench-runs:/runs"] for s in services.values())
+    assert services["student"]["command"][:3] == ["tma", "bench", "worker"]
+    assert "--state-dir" in services["teacher"]["command"]
     dockerfile = (ROOT / "docker" / "Dockerfile").read_text()
-    for package in ("protocol", "teacher_service", "student_service", "tma"):
+    for package in ("protocol", "teacher_service", "env_service", "student_service", "benchmark", "tma"):
         assert f"COPY {package} ./{package}" in dockerfile
 
 
 def test_compose_commands_run_as_local_processes(tmp_path):
+    pytest.importorskip("torch")
     port = free_tcp_port()
     services = COMPOSE["services"]
-    teacher_cmd = localise(services["teacher"]["command"], port, tmp_path / "state")
-    student_cmd = localise(services["student"]["command"], port, tmp_path / "state")
-    student_cmd[student_cmd.index("--episodes") + 1] = "400"  # same command, shorter run
-    teacher = subprocess.Popen(teacher_cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL)
+    variables = {"PROFILE": "smoke", "EXPERIMENT": "stump_tracks"}
+    teacher_cmd = localise(services["teacher"]["command"], port, tmp_path, variables)
+    # the same worker command, with a narrower selection than the whole experiment
+    student_cmd = localise(services["student"]["command"], port, tmp_path, variables) + \
+        ["--teachers", "random", "alp_gmm", "--levels", "low", "--seeds", "1"]
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    teacher = subprocess.Popen(teacher_cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, env=env)
     try:
         assert b"ready" in teacher.stdout.readline()
-        result = subprocess.run(student_cmd, capture_output=True, text=True, timeout=120)
-        assert result.returncode == 0, result.stderr
-        summary = json.loads(result.stdout.strip().splitlines()[-1])
-        assert summary["episodes"] == 400 and summary["curriculum"] == "compose-adr"
-        assert 0.0 <= summary["percent_mastered"] <= 100.0
+        replicas = [subprocess.Popen(student_cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+                    for _ in range(2)]  # docker compose up --scale student=2
+        outputs = [r.communicate(timeout=400) for r in replicas]
+        assert all(r.returncode == 0 for r in replicas), [err[-2000:] for _, err in outputs]
     finally:
         teacher.terminate()
         assert teacher.wait(timeout=30) == 0  # SIGTERM (compose's stop signal) exits cleanly
-    assert (tmp_path / "state" / "curricula" / "compose-adr" / "snapshot.msgpack").exists()
+    bench = tmp_path / "bench"
+    assert all(json.loads(out.strip().splitlines()[-1])["counts"] == {"done": 2} for out, _ in outputs)
+    manifest = json.loads((bench / "manifest.json").read_text())
+    assert len(manifest["runs"]) == 2
+    for spec in manifest["runs"]:
+        run = bench / "runs" / spec["run_id"]
+        summary = json.loads((run / "summary.json").read_text())
+        assert summary["steps"] == spec["steps"] and summary["resumes"] == 0
+        # run by exactly one replica: a single student process wrote this run's log
+        assert (run / "student.log").read_text().count('"interrupted"') == 1
+        assert (bench / "daemon" / "curricula" / spec["curriculum_name"]).is_dir()
+    report = subprocess.run(localise(services["report"]["command"], port, tmp_path, variables) + ["--no-figures"],
+                            capture_output=True, text=True, timeout=120, env=env)
+    assert report.returncode == 0, report.stderr[-2000:]
+    assert (bench / "report" / "report.md").exists() and (bench / "report" / "report.html").exists()

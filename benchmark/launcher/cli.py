@@ -1,0 +1,129 @@
+"""``tma bench run`` and ``tma bench worker``: the command lines of the benchmark launcher.
+
+    tma bench run stump_tracks --profile quick --jobs 2 [--teachers random alp_gmm] [--levels low]
+                  [--seeds 2] [--run-dir runs/bench-quick] [--backend local|ray]
+    tma bench worker --run-dir /runs/bench stump_tracks --profile quick --connect tcp/teacher:7447
+
+``run`` starts its own teacher daemon (state in ``RUN_DIR/daemon``) unless ``--connect`` names
+one. ``worker`` never starts a daemon: it takes the runs nobody holds until none is left, which is
+what each ``docker compose up --scale student=N`` replica does.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from typing import Any
+
+PROG = "tma bench"
+
+
+def _add_selection(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("experiments", nargs="+", metavar="EXPERIMENT", help="catalogue names (tma bench list)")
+    parser.add_argument("--profile", default="quick", help="paper, quick or smoke (default quick)")
+    parser.add_argument("--teachers", nargs="+", default=None, help="only these teachers")
+    parser.add_argument("--levels", nargs="+", default=None, choices=("none", "low", "high"),
+                        help="only these expert-knowledge levels")
+    parser.add_argument("--seeds", type=int, default=None, help="only the first N seeds of the profile")
+    parser.add_argument("--threads", type=int, default=1, help="torch threads per student (default 1)")
+    parser.add_argument("--device", default="cpu", help="student device: cpu, cuda, auto (default cpu)")
+    parser.add_argument("--checkpoint-every", type=int, default=None,
+                        help="student checkpoint period in steps (default: a tenth of the budget, 1k-50k)")
+
+
+def add_arguments(run: argparse.ArgumentParser, worker: argparse.ArgumentParser,
+                  listing: argparse.ArgumentParser) -> None:
+    _add_selection(run)
+    run.add_argument("--run-dir", default=None, help="default runs/bench-<profile>-<experiments>")
+    run.add_argument("--jobs", type=int, default=1, help="seeds run at once (local backend)")
+    run.add_argument("--backend", default="local", choices=("local", "ray"))
+    run.add_argument("--ray-address", default=None, help="Ray cluster address (default: start a local Ray)")
+    run.add_argument("--connect", action="append", default=None,
+                     help="use this running daemon instead of starting one (with --namespace)")
+    run.add_argument("--namespace", default=None)
+    run.add_argument("--daemon-host", default="127.0.0.1",
+                     help="address the started daemon listens on (0.0.0.0 for students on other hosts)")
+    run.add_argument("--daemon-port", type=int, default=None)
+    run.set_defaults(func=cmd_run)
+
+    _add_selection(worker)
+    worker.add_argument("--run-dir", required=True)
+    worker.add_argument("--connect", action="append", required=True, help="the teacher daemon's endpoint")
+    worker.add_argument("--namespace", default=None)
+    worker.set_defaults(func=cmd_worker)
+
+    listing.add_argument("--profile", default="quick")
+    listing.set_defaults(func=cmd_list)
+
+
+def _plan(args: argparse.Namespace, prog: str) -> list[dict[str, Any]] | None:
+    from benchmark.catalogue import CatalogueError
+
+    from .run import plan
+    try:
+        specs = plan(args.experiments, args.profile, args.teachers, args.levels, args.seeds)
+    except (CatalogueError, ValueError, KeyError) as e:
+        print(f"{prog}: {e}", file=sys.stderr)
+        return None
+    if not specs:
+        print(f"{prog}: the selection holds no runs (check --teachers and --levels against the catalogue)",
+              file=sys.stderr)
+        return None
+    return specs
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from .backends import LocalBackend, RayBackend
+    from .rundir import RunDirError
+    from .run import exit_code, launch
+
+    prog = f"{PROG} run"
+    specs = _plan(args, prog)
+    if specs is None:
+        return 2
+    run_dir = args.run_dir or f"runs/bench-{args.profile}-{'-'.join(args.experiments)}"
+    try:
+        backend = LocalBackend(args.jobs) if args.backend == "local" else RayBackend(args.ray_address)
+        outcome = launch(run_dir, specs, args.experiments, args.profile, backend, daemon_host=args.daemon_host,
+                         daemon_port=args.daemon_port, connect=args.connect, namespace=args.namespace,
+                         threads=args.threads, device=args.device, checkpoint_every=args.checkpoint_every)
+    except (RunDirError, ImportError, ValueError) as e:
+        print(f"{prog}: {e}", file=sys.stderr)
+        return 2
+    print(json.dumps({"run_dir": run_dir, "counts": outcome["counts"], "interrupted": outcome["interrupted"],
+                      "seconds": outcome.get("seconds")}))
+    return exit_code(outcome)
+
+
+def cmd_worker(args: argparse.Namespace) -> int:
+    from .job import JobOptions
+    from .rundir import RunDirError
+    from .run import exit_code, work
+
+    prog = f"{PROG} worker"
+    specs = _plan(args, prog)
+    if specs is None:
+        return 2
+    options = JobOptions(connect=args.connect, namespace=args.namespace, threads=args.threads, device=args.device,
+                         checkpoint_every=args.checkpoint_every)
+    try:
+        outcome = work(args.run_dir, specs, args.experiments, args.profile, options)
+    except RunDirError as e:
+        print(f"{prog}: {e}", file=sys.stderr)
+        return 2
+    print(json.dumps({"run_dir": args.run_dir, "counts": outcome["counts"], "interrupted": outcome["interrupted"]}))
+    return exit_code(outcome)
+
+
+def cmd_list(args: argparse.Namespace) -> int:
+    from benchmark.catalogue import CatalogueError, load_catalogue
+
+    for name, experiment in load_catalogue().items():
+        try:
+            n = len(experiment.runs(profile=args.profile))
+            runs = f"{n} runs at the {args.profile} profile"
+        except CatalogueError as e:
+            runs = str(e)
+        print(f"{name:20s} {getattr(experiment, 'title', '')}: {runs}")
+    return 0

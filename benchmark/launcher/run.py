@@ -1,0 +1,153 @@
+"""``tma bench run``: plan the seeds of some experiments, start one teacher daemon, run the seeds.
+
+    specs = plan(["stump_tracks"], "quick", teachers=["random", "alp_gmm"])
+    outcome = launch("runs/bench-quick", specs, ["stump_tracks"], "quick", LocalBackend(jobs=2))
+
+The daemon keeps its state in ``RUN_DIR/daemon``, so a relaunch after a crash finds every
+curriculum where its students left it; finished seeds are skipped, interrupted ones resume from
+their checkpoints (see :mod:`benchmark.launcher.rundir`). :func:`work` is the same loop without a
+daemon of its own, for ``tma bench worker`` replicas that share a daemon and a run directory.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import signal
+import socket
+import time
+from collections import Counter
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+from .job import JobOptions, run_one, stop_all
+from .rundir import BenchRunDir
+
+
+def plan(experiments: Sequence[str], profile: str, teachers: Sequence[str] | None = None,
+         levels: Sequence[str] | None = None, seeds: int | None = None) -> list[dict[str, Any]]:
+    """The run specs (JSON-safe dicts with ``run_id`` and ``curriculum_name``) of these experiments.
+    Raises :class:`benchmark.catalogue.CatalogueError` for an unknown or unavailable experiment."""
+    from benchmark.catalogue import get_experiment
+
+    specs: list[dict[str, Any]] = []
+    for name in experiments:
+        experiment = get_experiment(name)
+        for run in experiment.runs(profile=profile, teachers=list(teachers) if teachers else None,
+                                   levels=list(levels) if levels else None, seeds=seeds):
+            specs.append({**run.to_dict(), "run_id": run.run_id, "curriculum_name": run.curriculum_name})
+    return specs
+
+
+def bench_namespace(bench_dir: str | Path) -> str:
+    """A zenoh namespace of this run dir's own, the same at every relaunch."""
+    digest = hashlib.sha1(str(Path(bench_dir).resolve()).encode()).hexdigest()[:12]
+    return f"tma-bench-{digest}"
+
+
+def _advertised(endpoint: str) -> str:
+    """What students connect to for a daemon listening on ``endpoint`` (0.0.0.0: this host's name)."""
+    return endpoint.replace("0.0.0.0", socket.gethostbyname(socket.gethostname()))
+
+
+Say = Callable[[str], None]
+
+
+def _print(line: str) -> None:
+    print(line, flush=True)
+
+
+def _describe(result: dict[str, Any], index: int, total: int) -> str:
+    status = result["status"]
+    line = f"[{index}/{total}] {result['run_id']}: {status}"
+    if status == "done":
+        mastered = result.get("percent_mastered")
+        line += f" in {result['seconds']:.0f} s" + (" (resumed)" if result.get("resumed") else "")
+        line += f", {mastered:.1f}% mastered" if mastered is not None else ""
+    elif status == "failed":
+        line += f" (exit {result['returncode']}; see {result['log']})"
+    return line
+
+
+def launch(bench_dir: str | Path, specs: Sequence[dict[str, Any]], experiments: Sequence[str], profile: str,
+           backend: Any, *, daemon_host: str = "127.0.0.1", daemon_port: int | None = None,
+           connect: Sequence[str] | None = None, namespace: str | None = None, threads: int = 1,
+           device: str = "cpu", checkpoint_every: int | None = None, say: Say = _print) -> dict[str, Any]:
+    """Run every seed of ``specs`` not done yet; returns ``{"counts": {...}, "results": [...],
+    "interrupted": bool}``. With ``connect`` the seeds use that daemon instead of starting one."""
+    from teacher_service.launcher import DaemonProcess, free_tcp_port
+
+    run_dir = BenchRunDir(bench_dir)
+    run_dir.record(experiments, profile, specs)
+    before = Counter(run_dir.status(spec) for spec in specs)
+    todo = [spec for spec in specs if run_dir.status(spec) != "done"]
+    say(f"{run_dir.path}: {len(specs)} runs ({before['done']} done, {before['partial']} to resume, "
+        f"{before['new']} new), backend {backend.name}")
+    outcome: dict[str, Any] = {"counts": dict(before), "results": [], "interrupted": False}
+    if not todo:
+        return outcome
+    stop_requested = False
+
+    def on_signal(*_: Any) -> None:
+        nonlocal stop_requested
+        stop_requested = True
+        backend.stop()  # every student checkpoints and exits; the daemon stops after them
+
+    previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
+    daemon = None
+    try:
+        if connect is None:
+            namespace = namespace or bench_namespace(run_dir.path)
+            daemon = DaemonProcess(daemon_port or free_tcp_port(), run_dir.daemon_state, namespace=namespace,
+                                   log_path=run_dir.path / "daemon.log", host=daemon_host).start(timeout=60)
+            connect = [_advertised(daemon.endpoint)]
+        options = JobOptions(connect=list(connect), namespace=namespace, threads=threads, device=device,
+                             checkpoint_every=checkpoint_every)
+        started = time.monotonic()
+        for index, result in enumerate(backend.run(todo, str(run_dir.path), options), 1):
+            outcome["results"].append(result)
+            say(_describe(result, index, len(todo)))
+        outcome["seconds"] = round(time.monotonic() - started, 1)
+    finally:
+        if daemon is not None:
+            daemon.terminate()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    outcome["interrupted"] = stop_requested
+    outcome["counts"] = dict(Counter(run_dir.status(spec) for spec in specs))
+    return outcome
+
+
+def work(bench_dir: str | Path, specs: Sequence[dict[str, Any]], experiments: Sequence[str], profile: str,
+         options: JobOptions, say: Say = _print) -> dict[str, Any]:
+    """One ``tma bench worker``: take the runs nobody holds, one after another, until none is left."""
+    run_dir = BenchRunDir(bench_dir)
+    run_dir.record(experiments, profile, specs)
+    results: list[dict[str, Any]] = []
+    stopping = False
+
+    def on_signal(*_: Any) -> None:
+        nonlocal stopping
+        stopping = True
+        stop_all()
+
+    previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        for spec in specs:
+            if stopping:
+                break
+            result = run_one(spec, str(run_dir.path), options)
+            if result["status"] != "busy":
+                say(_describe(result, len(results) + 1, len(specs)))
+            results.append(result)
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    return {"results": results, "interrupted": stopping,
+            "counts": dict(Counter(run_dir.status(spec) for spec in specs))}
+
+
+def exit_code(outcome: dict[str, Any]) -> int:
+    if outcome.get("interrupted"):
+        return 130
+    return 1 if any(r["status"] == "failed" for r in outcome["results"]) else 0
+

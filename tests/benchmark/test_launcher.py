@@ -1,0 +1,151 @@
+"""The benchmark launcher: a smoke profile end to end, resume after a kill, no finished seed rerun,
+claims between workers, the Ray backend, and the errors a user can make."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("torch")
+
+from benchmark.launcher import BenchRunDir, RunDirError, plan  # noqa: E402
+from benchmark.launcher.claims import Claim  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[2]
+SELECTION = ["stump_tracks", "--profile", "smoke", "--teachers", "random", "alp_gmm", "--levels", "low",
+             "--seeds", "2"]
+
+
+def tma(*args: str, timeout: float = 600, **kwargs) -> subprocess.CompletedProcess:
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    return subprocess.run([sys.executable, "-m", "tma", *args], capture_output=True, text=True, cwd=ROOT,
+                          timeout=timeout, env=env, **kwargs)
+
+
+def episode_lines(run_path: Path) -> list[dict]:
+    return [json.loads(line) for line in open(run_path / "log.jsonl") if '"kind":"episode"' in line]
+
+
+def test_smoke_run_end_to_end_then_nothing_is_rerun(tmp_path):
+    bench = tmp_path / "bench"
+    out = tma("bench", "run", *SELECTION, "--jobs", "2", "--run-dir", str(bench))
+    assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-3000:]
+    assert json.loads(out.stdout.strip().splitlines()[-1])["counts"] == {"done": 4}
+    manifest = json.loads((bench / "manifest.json").read_text())
+    assert manifest["format"] == "tma-bench-run/1" and manifest["profile"] == "smoke"
+    assert manifest["experiments"] == ["stump_tracks"] and manifest["code_version"]["git_commit"]
+    runs = {run["run_id"]: run for run in manifest["runs"]}
+    assert {(r["teacher"], r["ek"], r["seed"]) for r in runs.values()} == \
+        {(t, "low", s) for t in ("random", "alp_gmm") for s in (0, 1)}
+    for run_id, spec in runs.items():
+        path = bench / "runs" / run_id
+        summary = json.loads((path / "summary.json").read_text())
+        assert summary["steps"] == spec["steps"] and not summary["interrupted"]
+        config = json.loads((path / "config.json").read_text())
+        assert config["bench"]["run_id"] == run_id and config["train"]["seed"] == spec["seed"]
+        evals = [json.loads(line) for line in open(path / "log.jsonl") if '"kind":"eval"' in line]
+        assert [e["step"] for e in evals] == list(range(spec["eval_every"], spec["steps"] + 1, spec["eval_every"]))
+        assert not (path / "claim.json").exists()
+    # the daemon's state survived the launch: one curriculum per run, each counted every episode once
+    curricula = {p.name for p in (bench / "daemon" / "curricula").iterdir()}
+    assert curricula == {spec["curriculum_name"] for spec in runs.values()}
+    mtimes = {run_id: (bench / "runs" / run_id / "summary.json").stat().st_mtime_ns for run_id in runs}
+    again = tma("bench", "run", *SELECTION, "--jobs", "2", "--run-dir", str(bench), timeout=120)
+    assert again.returncode == 0, again.stderr[-3000:]
+    assert "4 runs (4 done, 0 to resume, 0 new)" in again.stdout
+    assert mtimes == {run_id: (bench / "runs" / run_id / "summary.json").stat().st_mtime_ns for run_id in runs}
+
+
+def test_a_killed_launch_resumes_its_seeds_and_keeps_finished_ones(tmp_path):
+    bench = tmp_path / "bench"
+    selection = [*SELECTION[:-1], "1", "--checkpoint-every", "500", "--jobs", "1", "--run-dir", str(bench)]
+    launcher = subprocess.Popen([sys.executable, "-m", "tma", "bench", "run", *selection], cwd=ROOT,
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True,
+                                env={**os.environ, "OMP_NUM_THREADS": "1"})
+    specs = plan(["stump_tracks"], "smoke", ["random", "alp_gmm"], ["low"], 1)
+    first, second = (bench / "runs" / spec["run_id"] for spec in specs)
+    deadline = time.monotonic() + 300
+    # kill -9 the whole launch (launcher, daemon, students) once the first seed is done and the
+    # second has a checkpoint to resume from
+    while not ((first / "summary.json").exists() and (second / "checkpoint.pt").exists()):
+        assert launcher.poll() is None, launcher.communicate()[1][-3000:]
+        assert time.monotonic() < deadline, "the launch made no progress"
+        time.sleep(0.2)
+    os.killpg(launcher.pid, signal.SIGKILL)
+    launcher.wait()
+    assert not (second / "summary.json").exists()
+    finished_mtime = (first / "summary.json").stat().st_mtime_ns
+    out = tma("bench", "run", *selection)
+    assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-3000:]
+    assert "2 runs (1 done, 1 to resume, 0 new)" in out.stdout
+    assert (first / "summary.json").stat().st_mtime_ns == finished_mtime
+    summary = json.loads((second / "summary.json").read_text())
+    assert summary["resumes"] == 1 and summary["steps"] == specs[1]["steps"]
+    # the resumed log holds each step once: episodes logged after the checkpoint were cut
+    steps = [e["step"] for e in episode_lines(second)]
+    assert steps == sorted(steps) and len(set(steps)) == len(steps)
+
+
+def test_ray_backend_runs_a_two_seed_smoke(tmp_path):
+    pytest.importorskip("ray")
+    bench = tmp_path / "bench"
+    selection = ["stump_tracks", "--profile", "smoke", "--teachers", "random", "--levels", "low", "--seeds", "2"]
+    out = tma("bench", "run", *selection, "--backend", "ray", "--run-dir", str(bench))
+    assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-3000:]
+    assert json.loads(out.stdout.strip().splitlines()[-1])["counts"] == {"done": 2}
+    for spec in plan(["stump_tracks"], "smoke", ["random"], ["low"], 2):
+        summary = json.loads((bench / "runs" / spec["run_id"] / "summary.json").read_text())
+        assert summary["steps"] == spec["steps"] and not summary["interrupted"]
+
+
+def test_user_errors_get_one_line_and_a_non_zero_exit(tmp_path):
+    cases = [
+        (["bench", "run", "parkour", "--profile", "smoke"], "Parkour is not available yet"),
+        (["bench", "run", "no_such_experiment"], "no_such_experiment"),
+        (["bench", "run", "stump_tracks", "--profile", "smoke", "--teachers", "no_such_teacher"],
+         "has no teacher 'no_such_teacher'; its teachers: random"),
+        (["bench", "run", "stump_tracks", "--teachers", "adr", "--levels", "none"], "the selection holds no runs"),
+    ]
+    for args, expected in cases:
+        out = tma(*args, "--run-dir", str(tmp_path / "x"), timeout=120)
+        lines = out.stderr.strip().splitlines()
+        assert out.returncode == 2 and len(lines) == 1 and expected in lines[0], (args, out.stderr[-2000:])
+    assert not (tmp_path / "x").exists()
+
+
+def test_run_dir_refuses_another_profile_or_changed_settings(tmp_path):
+    run_dir = BenchRunDir(tmp_path)
+    specs = plan(["stump_tracks"], "smoke", ["random"], ["low"], 1)
+    run_dir.record(["stump_tracks"], "smoke", specs)
+    run_dir.record(["stump_tracks"], "smoke", specs)  # the same again is fine
+    assert len(run_dir.read_manifest()["runs"]) == 1
+    with pytest.raises(RunDirError, match="'smoke' profile"):
+        run_dir.record(["stump_tracks"], "quick", plan(["stump_tracks"], "quick", ["random"], ["low"], 1))
+    changed = [{**specs[0], "steps": specs[0]["steps"] + 1}]
+    with pytest.raises(RunDirError, match="other settings .*steps"):
+        run_dir.record(["stump_tracks"], "smoke", changed)
+    assert run_dir.status(specs[0]) == "new"
+
+
+def test_claims_exclude_live_owners_and_take_over_dead_ones(tmp_path):
+    first, second = Claim(tmp_path), Claim(tmp_path)
+    assert first.acquire() and not second.acquire()
+    first.release()
+    assert second.acquire()
+    second.release()
+    # a claim left by a process that no longer exists (same host) is stale at once
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    stale = json.loads(json.dumps({"host": os.uname().nodename, "pid": int(dead.stdout), "token": "x"}))
+    (tmp_path / "claim.json").write_text(json.dumps(stale))
+    third = Claim(tmp_path)
+    assert third.acquire()
+    assert json.loads((tmp_path / "claim.json").read_text())["token"] == third.token
+    third.release()
+    assert not (tmp_path / "claim.json").exists()
