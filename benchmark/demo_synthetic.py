@@ -1,4 +1,4 @@
-"""``make demo`` / ``tma demo``: a teacher daemon and synthetic students as separate processes.
+"""``tma demo --synthetic``: a teacher daemon and synthetic students as separate processes (seconds).
 
 It starts a daemon on loopback (its own port and namespace), creates one curriculum per teacher
 (ADR and Random by default, on the Stump Tracks task space), runs one synthetic-student process per
@@ -110,7 +110,7 @@ def run_from_args(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m benchmark.demo", description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(prog="python -m benchmark.demo_synthetic", description=__doc__.split("\n\n")[0])
     add_arguments(parser)
     return run_from_args(parser.parse_args(argv))
 

@@ -43,7 +43,7 @@ def test_serve_rejects_bad_arguments_with_one_line_and_nonzero_exit(tmp_path):
 
 
 def test_demo_runs_daemon_and_students_and_writes_a_summary(tmp_path):
-    out = tma("demo", "--episodes", "1500", "--runs-dir", str(tmp_path), "--no-progress", timeout=180)
+    out = tma("demo", "--synthetic", "--episodes", "1500", "--runs-dir", str(tmp_path), "--no-progress", timeout=180)
     assert out.returncode == 0, out.stderr
     (run_dir,) = tmp_path.glob("demo-*")
     summary = json.loads((run_dir / "summary.json").read_text())
@@ -54,3 +54,33 @@ def test_demo_runs_daemon_and_students_and_writes_a_summary(tmp_path):
     # ADR starting on the easy corner clearly outpaces uniform sampling on this student
     assert summary["percent_mastered"]["adr"] > summary["percent_mastered"]["random"] + 10
     assert (run_dir / "state" / "curricula" / "demo-adr").is_dir()
+
+
+def test_sac_demo_trains_over_the_bus_and_writes_a_report(tmp_path):
+    """``make demo`` with a tiny budget: daemon, env worker and SAC student as processes, then the report."""
+    out = tma("demo", "--steps", "1500", "--eval-every", "750", "--eval-tasks", "2", "--monitor-every", "750",
+              "--hp", "random_steps=300", "--hp", "learning_starts=300", "--hp", "batch_size=64",
+              "--runs-dir", str(tmp_path), "--no-progress", timeout=300)
+    assert out.returncode == 0, out.stderr[-3000:]
+    (run_dir,) = tmp_path.glob("demo-*")
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert summary["teacher"] == "alp_gmm" and summary["steps"] == 1500
+    assert [step for step, _ in summary["curve"]] == [750, 1500]
+    student = run_dir / "student"
+    log = [json.loads(line) for line in open(student / "log.jsonl")]
+    episodes = [r for r in log if r["kind"] == "episode"]
+    # the daemon counted exactly the episodes the student logged (ran in the env worker)
+    assert summary["episodes_seen_by_teacher"] == summary["episodes"] == len(episodes)
+    assert json.loads((student / "config.json").read_text())["env_worker"]
+    records = [r for r in log if r["kind"] == "curriculum"]
+    assert [r["step"] for r in records] == [750, 1500]
+    assert all(r["source"] == "monitor" and r["complete"] and len(r["samples"]) == 100 for r in records)
+    # high expert knowledge: ALP-GMM's bootstrap samples near the easy corner (height 0, spacing 6)
+    heights = [s[0] for r in records for s in r["samples"]]
+    assert sum(heights) / len(heights) < 1.0
+    report = run_dir / "report"
+    for name in ("report.html", "report.md", "report.json"):
+        assert (report / name).stat().st_size > 0
+    figures = {p.name.split("_")[0] for p in (report / "figures").iterdir()}
+    assert {"curves", "training", "curriculum"} <= figures
+    assert (run_dir / "state" / "curricula" / "demo").is_dir()
