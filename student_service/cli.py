@@ -7,7 +7,7 @@
 
 ``--env-worker ID`` trains in the env of an env worker (``tma env serve``, one env) instead of an
 in-process one; evaluation always runs in-process. With ``--create TEACHER`` the remote curriculum
-is created when absent (``--ek``, ``--teacher-seed``, ``--teacher-hp``). ``--resume`` continues the
+is created when absent (``--ek``, ``--teacher-seed``, ``--teacher-hp``, ``--space``, ``--rugged-seed``). ``--resume`` continues the
 run in ``--run-dir`` from its checkpoint; SIGINT and SIGTERM stop after the current step with a
 checkpoint. Torch is imported only when a command runs.
 """
@@ -40,6 +40,11 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                     help="create the remote curriculum with this teacher when it does not exist")
     tr.add_argument("--ek", default="low", choices=("none", "low", "high"), help="expert knowledge (created teachers)")
     tr.add_argument("--teacher-seed", type=int, default=None, help="seed of a created teacher (default: --seed)")
+    tr.add_argument("--space", default=None,
+                    help="task space of a created or local teacher (default: the env's, e.g. stump_tracks; "
+                         "tma teacher spaces lists them)")
+    tr.add_argument("--rugged-seed", type=int, default=None,
+                    help="created or local teacher: the rugged difficulty landscape with this shuffle seed")
     tr.add_argument("--teacher-hp", action="append", default=[], metavar="NAME=VALUE")
     tr.add_argument("--env", default="stump_tracks", choices=ENVS)
     tr.add_argument("--env-worker", metavar="ID", default=None,
@@ -119,9 +124,10 @@ def _build_teacher(args: argparse.Namespace, resumes: int):
         if kind != "local" or not name:
             raise SystemExit("tma student train: --teacher expects local:<teacher name>")
         from teacher_service.local import LocalTeacher
-        return LocalTeacher(name, args.env, args.ek, hyperparameters=_parse_pairs(args.teacher_hp, "--teacher-hp"),
+        return LocalTeacher(name, args.space or args.env, args.ek,
+                            hyperparameters=_parse_pairs(args.teacher_hp, "--teacher-hp"),
                             seed=args.seed if args.teacher_seed is None else args.teacher_seed,
-                            client_id=f"local-r{resumes}")
+                            rugged_seed=args.rugged_seed, client_id=f"local-r{resumes}")
     from protocol import TeacherClient
     client = TeacherClient(args.teacher_curriculum, connect=args.connect or [DEFAULT_ENDPOINT],
                            namespace=args.namespace, client_id=f"student-{args.seed}-{uuid.uuid4().hex[:8]}")
@@ -129,8 +135,10 @@ def _build_teacher(args: argparse.Namespace, resumes: int):
     try:
         client.wait_until_ready(30)
         if args.create:
-            client.create(args.create, args.env, args.ek, hyperparameters=_parse_pairs(args.teacher_hp, "--teacher-hp"),
-                          seed=args.seed if args.teacher_seed is None else args.teacher_seed)
+            client.create(args.create, args.space or args.env, args.ek,
+                          hyperparameters=_parse_pairs(args.teacher_hp, "--teacher-hp"),
+                          seed=args.seed if args.teacher_seed is None else args.teacher_seed,
+                          rugged_seed=args.rugged_seed)
         else:
             client.attach()
     except BaseException:
@@ -194,8 +202,13 @@ def cmd_train(args: argparse.Namespace) -> int:
                          final_eval=not args.no_final_eval, reset_every=args.reset_every,
                          monitor_every=args.monitor_every, monitor_samples=args.monitor_samples,
                          checkpoint_every=args.checkpoint_every, progress=not args.no_progress)
+    from protocol import TeacherError
     try:
         teacher = _build_teacher(args, resumes)
+    except TeacherError as e:  # unknown teacher or space, bad hyperparameters, no daemon, ...
+        train_env.close()
+        print(f"tma student train: {e}", file=sys.stderr)
+        return 2
     except BaseException:
         train_env.close()
         raise

@@ -265,15 +265,34 @@ def test_cli_trains_in_an_env_worker_and_resumes_by_dropping_the_open_episode(da
     assert abandoned[0]["task_id"] not in {e["task_id"] for e in episodes}
 
 
-def test_cli_rejects_bad_hyperparameters_and_run_info_in_one_line(tmp_path):
-    base = [sys.executable, "-m", "tma", "student", "train", "--teacher", "local:random", "--steps", "10",
-            "--no-progress", "--run-dir", str(tmp_path / "run")]
-    for extra, expected in ((["--hp", "no_such=1"], "unknown SAC hyperparameter(s) no_such"),
-                            (["--run-info", "[1, 2]"], "--run-info must be a JSON object")):
+def test_cli_rejects_bad_hyperparameters_run_info_spaces_and_teachers_in_one_line(tmp_path):
+    base = [sys.executable, "-m", "tma", "student", "train", "--steps", "10", "--no-progress",
+            "--run-dir", str(tmp_path / "run")]
+    cases = ((["--teacher", "local:random", "--hp", "no_such=1"], "unknown SAC hyperparameter(s) no_such"),
+             (["--teacher", "local:random", "--run-info", "[1, 2]"], "--run-info must be a JSON object"),
+             (["--teacher", "local:random", "--space", "no_such_space"], "no_such_space"),
+             (["--teacher", "local:no_such_teacher"], "no_such_teacher"))
+    for extra, expected in cases:
         out = subprocess.run(base + extra, capture_output=True, text=True, cwd=ROOT, timeout=120)
         lines = out.stderr.strip().splitlines()
-        assert out.returncode == 2 and len(lines) == 1 and expected in lines[0], out.stderr[-2000:]
+        assert out.returncode == 2 and len(lines) == 1 and expected in lines[0], (extra, out.stderr[-2000:])
     assert not (tmp_path / "run" / "checkpoint.pt").exists()
+
+
+def test_cli_local_teacher_takes_a_challenge_space_and_the_rugged_transform(tmp_path):
+    out = subprocess.run([sys.executable, "-m", "tma", "student", "train", "--teacher", "local:random",
+                          "--space", "stump_tracks_mostly_unfeasible", "--rugged-seed", "7", "--steps", "300",
+                          "--max-episode-steps", "50", "--eval-every", "0", "--no-final-eval", "--monitor-every", "0",
+                          "--hp", "random_steps=300", "--no-progress", "--threads", "1", "--run-dir", str(tmp_path)],
+                         capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert out.returncode == 0, out.stderr[-2000:]
+    config = json.loads((tmp_path / "config.json").read_text())
+    assert config["teacher"]["space"] == "stump_tracks_mostly_unfeasible" and config["teacher"]["rugged_seed"] == 7
+    heights = [r["task"]["stump_height"] for r in read_log(tmp_path, "episode")]
+    assert len(heights) >= 5 and max(heights) > 3.0 and all(0.0 <= h <= 9.0 for h in heights)
+    # the same seed and calls give the tasks of an in-process teacher with the same settings
+    twin = LocalTeacher("random", "stump_tracks_mostly_unfeasible", "low", seed=0, rugged_seed=7)
+    assert [twin.sample_task().named["stump_height"] for _ in heights] == heights
 
 
 def test_tensorboard_mirror_holds_the_logged_scalars(tmp_path):
