@@ -48,9 +48,13 @@ serves it (``TeacherClient.serve_value_estimator``). ``step_update`` calls are t
 Part 2, through the daemon: a client drives the same teacher over zenoh and the longest single
 request (sample or report round trip) is reported as ``max_request_wait_ms``, once as fast as the
 client can go and once with a student whose episodes take ``--paced-episode-ms``.  A request can
-only wait for a deferred result when episodes come faster than ``step time / lag``.  The teacher's
-record of install waits (``daemon_install_wait_*``) separates those waits from the machine's
-scheduling noise (this machine may be loaded: its round trips then have a long tail of their own).
+only wait for a deferred result when episodes come faster than ``step time / lag``.  The daemon
+then holds that client's report, off its lock, until the result is ready
+(``teacher_service.held_reports``): the driving client waits, the daemon does not.  A second
+client samples the same curriculum every 2 ms meanwhile (``probe_sample_*``): that is the
+requirement measured, no sample request waits over 2 ms for a fit or training step.  The teacher's
+record of install waits (``daemon_install_wait_*``) says whether an install still waited inline
+(this machine may be loaded: its round trips then have a long tail of their own).
 """
 
 from __future__ import annotations
@@ -310,6 +314,8 @@ def through_daemon(teacher_name: str, level: str, episodes: int, seed: int, epis
             if needs_steps:
                 client.serve_value_estimator(value_function(student))
             time.sleep(warm_up_s)  # let the daemon's fit worker import scikit-learn or torch
+            probe = SampleProbe(daemon.endpoint, namespace)
+            probe.start()
             for i in range(episodes):
                 t0 = time.perf_counter()
                 task = client.sample_task()
@@ -324,6 +330,7 @@ def through_daemon(teacher_name: str, level: str, episodes: int, seed: int, epis
                 client.report_episode(task, result.episodic_return, success=result.success, length=result.length)
                 t3 = time.perf_counter()
                 waits += [t1 - t0, t3 - t2]
+            probe.stop()
             description = client.describe()["teacher"]
     finally:
         stop_daemon(daemon)
@@ -333,7 +340,44 @@ def through_daemon(teacher_name: str, level: str, episodes: int, seed: int, epis
             "install_waits_over_2ms": state.get("install_waits_over_2ms"), "installs": state.get("installs"),
             "max_ms": round(float(waits_ms.max()), 2), "p99_ms": round(float(np.percentile(waits_ms, 99)), 3),
             "over_2ms": int((waits_ms > TARGET_MAX_REQUEST_WAIT_MS).sum()), "requests": len(waits),
-            "value_source": state.get("value_source")}
+            "value_source": state.get("value_source"), **probe.summary()}
+
+
+class SampleProbe:
+    """Another client sampling the same curriculum every 2 ms while the student runs: how long a
+    sample request waits when the student's reports need a deferred result (the daemon holds those
+    reports, off its lock, so samples should not wait). Its tasks are never reported."""
+
+    def __init__(self, endpoint: str, namespace: str, period_s: float = 0.002):
+        import threading
+
+        self.client = TeacherClient("update", connect=endpoint, namespace=namespace, client_id="probe").open()
+        self.period_s = period_s
+        self.waits: list[float] = []
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="sample-probe")
+
+    def _run(self) -> None:
+        while not self._stop.wait(self.period_s):
+            t0 = time.perf_counter()
+            self.client.sample_task()
+            self.waits.append(time.perf_counter() - t0)
+
+    def start(self) -> None:
+        self._thread.start()
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join()
+        self.client.close()
+
+    def summary(self) -> dict[str, Any]:
+        ms = np.array(self.waits) * 1e3
+        if not len(ms):
+            return {"probe_samples": 0}
+        return {"probe_samples": len(ms), "probe_sample_max_ms": round(float(ms.max()), 2),
+                "probe_sample_p99_ms": round(float(np.percentile(ms, 99)), 3),
+                "probe_samples_over_2ms": int((ms > TARGET_MAX_REQUEST_WAIT_MS).sum())}
 
 
 def _no_slow_install(run: dict) -> bool | None:
@@ -403,10 +447,13 @@ def main(argv: list[str] | None = None) -> int:
                       daemon_installs_paced=paced["installs"],
                       daemon_install_wait_max_ms_paced=paced["install_wait_max_ms"],
                       daemon_install_waits_over_2ms_paced=paced["install_waits_over_2ms"],
-                      daemon_requests=fast["requests"])
+                      daemon_requests=fast["requests"],
+                      **{k: fast[k] for k in fast if k.startswith("probe_")},
+                      **{f"{k}_paced": paced[k] for k in paced if k.startswith("probe_")})
         if fast["value_source"] is not None:
             result.update(daemon_value_source=fast["value_source"], daemon_value_source_paced=paced["value_source"])
-        # The requirement: no install (a fit or training step) stalls the daemon's requests over 2 ms.
+        # The requirement: no install (a fit or training step) stalls the daemon's requests over 2 ms:
+        # no install waited inline, holding the daemon's lock (the probe's samples show the effect).
         result.update(target_met_flat_out=_no_slow_install(fast), target_met_paced=_no_slow_install(paced))
     result.update(target_update_mean_us=300, target_max_request_wait_ms=TARGET_MAX_REQUEST_WAIT_MS)
     print(json.dumps(result))

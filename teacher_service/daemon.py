@@ -6,7 +6,10 @@ the event to the curriculum's append-only log, applies it, and only then replies
 restores every curriculum of its state directory from the latest snapshot plus the log after it.
 
 Concurrency: zenoh may call handlers from several threads; one lock serialises every state change,
-so events are applied in exactly the order they are logged.
+so events are applied in exactly the order they are logged. A report that would make its teacher
+wait for a deferred result (a model fit or training step still running in the fit worker) is held
+back off the lock and applied once the result is ready (:mod:`teacher_service.held_reports`), so
+the daemon never stands still for one.
 
 Value estimates (SPDL): when a teacher publishes a value request after an event, a background
 thread asks the student that sent the event (``<root>/v1/student/<client>/value``, each query
@@ -39,6 +42,7 @@ from protocol.messages import (MAX_BATCH, ControlRequest, CreateSpec, ErrorReply
 from protocol.session import SessionOptions, open_session
 
 from .curriculum import Curriculum, CurriculumConfigError, UnknownTaskError
+from .held_reports import HeldReports
 from .store import CurriculumStore, DaemonStore
 from .teachers.registry import TEACHERS
 from .teachers.torch_utils import torch_available
@@ -119,6 +123,7 @@ class TeacherDaemon:
         self._value_jobs: queue.Queue = queue.Queue()
         self._values_asked: dict[str, int] = {}  # curriculum -> update id already queued
         self._value_thread: threading.Thread | None = None
+        self._held: HeldReports | None = None  # reports waiting for a deferred result, off the lock
 
     # ------------------------------------------------------------------------------ lifecycle
 
@@ -128,12 +133,13 @@ class TeacherDaemon:
                                                  initializer=_init_fit_worker, initargs=(os.getpid(),))
             self._fit_pool.submit(_warm_up_fit_worker)  # import sklearn now, not at the first refit
         self._restore()
+        self._held = HeldReports()
         self._session = open_session(self.options)
         s, k = self._session, self.keys
         self._declared = [
             s.declare_queryable(k.teacher_any("control"), self._guard(self._on_control)),
             s.declare_queryable(k.teacher_any("sample"), self._guard(self._on_sample)),
-            s.declare_queryable(k.teacher_any("report"), self._guard(self._on_report)),
+            s.declare_queryable(k.teacher_any("report"), self._guard(self._on_report, pass_query=True)),
             s.declare_queryable(k.daemon_info(self.daemon_id), self._guard(self._on_info)),
             s.declare_subscriber(k.teacher_any("step"), self._on_steps),
         ]
@@ -153,6 +159,8 @@ class TeacherDaemon:
     def stop(self) -> None:
         """Undeclare everything, snapshot every curriculum and close the session (idempotent)."""
         self._stop.set()
+        if self._held is not None:
+            self._held.close()
         if self._background is not None:
             self._background.join(timeout=5)
             self._background = None
@@ -216,18 +224,28 @@ class TeacherDaemon:
 
     # ------------------------------------------------------------------------------ handlers
 
-    def _guard(self, handler: Callable[[zenoh.KeyExpr, bytes], bytes]) -> Callable[[zenoh.Query], None]:
+    def _guard(self, handler: Callable[..., bytes | None], pass_query: bool = False) -> Callable[[zenoh.Query], None]:
+        """A zenoh callback answering with ``handler(key, payload)`` (``pass_query``: also the query,
+        for a handler that may answer later)."""
         def callback(query: zenoh.Query) -> None:
-            try:
-                key = query.key_expr  # each access builds a new object: read it once
-                payload = query.payload
-                query.reply(key, handler(key, payload.to_bytes() if payload is not None else b""))
-            except TeacherError as exc:
-                query.reply_err(ErrorReply(exc.code, exc.message).encode())
-            except Exception as exc:
-                log.exception("internal error on %s", query.key_expr)
-                query.reply_err(ErrorReply(ErrorCode.INTERNAL, f"{type(exc).__name__}: {exc}").encode())
+            key = query.key_expr  # each access builds a new object: read it once
+            payload = query.payload
+            raw = payload.to_bytes() if payload is not None else b""
+            self._answer(query, key, (lambda: handler(key, raw, query)) if pass_query else (lambda: handler(key, raw)))
         return callback
+
+    @staticmethod
+    def _answer(query: zenoh.Query, key: zenoh.KeyExpr, produce: Callable[[], bytes | None]) -> None:
+        """Reply with what ``produce()`` returns (None: it will be answered later), or its error."""
+        try:
+            reply = produce()
+            if reply is not None:
+                query.reply(key, reply)
+        except TeacherError as exc:
+            query.reply_err(ErrorReply(exc.code, exc.message).encode())
+        except Exception as exc:
+            log.exception("internal error on %s", key)
+            query.reply_err(ErrorReply(ErrorCode.INTERNAL, f"{type(exc).__name__}: {exc}").encode())
 
     def _hosted(self, key: zenoh.KeyExpr) -> _Hosted:
         name = self._curriculum_name(str(key))
@@ -258,10 +276,17 @@ class TeacherDaemon:
                 self._maybe_snapshot(hosted)
         return SampleReply([WireTask(tid, params) for tid, params in tasks]).encode()
 
-    def _on_report(self, key: zenoh.KeyExpr, payload: bytes) -> bytes:
+    def _on_report(self, key: zenoh.KeyExpr, payload: bytes, query: zenoh.Query | None = None) -> bytes | None:
+        """Apply a report; with ``query``, a report whose install would wait for a deferred result
+        is held back instead (:mod:`teacher_service.held_reports`) and answered when it is ready."""
         request = ReportRequest.decode(payload)
         with self._lock:
             hosted = self._hosted(key)
+            if query is not None and self._held is not None:
+                result = hosted.curriculum.teacher.blocking_result(len(request.reports))
+                if result is not None:
+                    self._held.hold(result, lambda: self._answer(query, key, lambda: self._on_report(key, payload)))
+                    return None
             try:
                 event = hosted.curriculum.report_event(request.client, request.seq, request.reports)
             except UnknownTaskError as exc:

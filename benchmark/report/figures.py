@@ -125,16 +125,20 @@ def mastery_curves(analysis: Analysis, experiment: str, variant: str, out: Path,
             ax.axvline(s / scale, color="black", ls=":", lw=0.8)
         ax.set_ylim(-0.02 * top, top * (1 + 0.06 * (row + 1.5)))
         ax.set_xlim(0, max_step / scale * 1.03)
-        ax.set_title(f"{_variant_title(experiment, variant)}, {ek_label(ek)}")
-        ax.set_xlabel(xlabel)
-        ax.set_ylabel("% test tasks mastered")
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=7, loc="upper left")
+        _style_panel(ax, f"{_variant_title(experiment, variant)}, {ek_label(ek)}", xlabel, "% test tasks mastered")
     fig.tight_layout()
     path = save(fig, plt, out / f"curves_{safe_name(experiment, variant)}.png", dpi)
     return FigureFile(path, f"% mastered over training: {_variant_title(experiment, variant)}",
                       "Mean over seeds ± standard error of the mean. Stars of a teacher's colour: Welch's t-test "
                       "against Random at that evaluation gives p < 0.05. Dotted lines: student resets.", "curves")
+
+
+def _style_panel(ax: Any, title: str, xlabel: str, ylabel: str) -> None:
+    ax.set_title(title)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc="upper left")
 
 
 def _binned_returns(run: Run, width: int) -> dict[int, float]:
@@ -173,11 +177,7 @@ def training_returns(analysis: Analysis, experiment: str, variant: str, out: Pat
             ax.plot(x, mean, color=colour, ls="--" if borrowed else "-", lw=1.3, label=teacher_label(pop.key.teacher))
             ax.fill_between(x, mean - se, mean + se, color=colour, alpha=0.2, lw=0)
         ax.axhline(MASTERY_RETURN, color="black", ls=":", lw=0.8)
-        ax.set_title(f"{_variant_title(experiment, variant)}, {ek_label(ek)}")
-        ax.set_xlabel(xlabel)
-        ax.set_ylabel("training episode return")
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=7, loc="upper left")
+        _style_panel(ax, f"{_variant_title(experiment, variant)}, {ek_label(ek)}", xlabel, "training episode return")
     fig.tight_layout()
     path = save(fig, plt, out / f"training_returns_{safe_name(experiment, variant)}.png", dpi)
     return FigureFile(path, f"Training returns: {_variant_title(experiment, variant)}",

@@ -149,6 +149,13 @@ class Teacher(ABC):
         self.hp = self.validate_hyperparameters(hyperparameters)
         self.install_waits = InstallWaits()
 
+    def blocking_result(self, episodes: int) -> Future | None:
+        """The deferred result (a model fit, a training step) still being computed that one of the
+        next ``episodes`` episodic updates would install, or None. The daemon holds a report that
+        needs one aside, off its lock, until the result is ready, so sampling goes on meanwhile;
+        teachers with deferred work override this."""
+        return None
+
     @classmethod
     def validate_hyperparameters(cls, given: Mapping[str, Any]) -> dict[str, Any]:
         """Defaults merged with ``given``; unknown names and bad values raise HyperparameterError."""

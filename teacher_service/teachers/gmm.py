@@ -182,6 +182,12 @@ class GMMTeacher(Teacher):
         future = self.fit_executor.submit(fit_gmm_by_aic, data, self.hp["max_k"], seed)
         self._pending = _PendingFit(data, seed, install_at, future)
 
+    def blocking_result(self, episodes: int) -> Future | None:
+        pending = self._pending
+        if pending is not None and self.episodes + episodes >= pending.install_at and not pending.future.done():
+            return pending.future
+        return None
+
     def _install(self) -> None:
         pending, self._pending = self._pending, None
         # A broken process pool fails the future: the fit is pure, so it is then computed here.

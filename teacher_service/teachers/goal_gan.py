@@ -35,6 +35,7 @@ Choices where the description leaves room, documented here:
 from __future__ import annotations
 
 from collections import deque
+from concurrent.futures import Future
 from typing import Any, Mapping
 
 import numpy as np
@@ -236,6 +237,9 @@ class GoalGAN(Teacher):
         self.pending.setdefault(_key(task), []).append([])
         self.queue.extend(task.copy() for _ in range(self.hp["n_rollouts"] - 1))
         return task
+
+    def blocking_result(self, episodes: int) -> Future | None:
+        return self._step.blocking(self.episodes + episodes, self.fit_executor)
 
     def episodic_update(self, task: np.ndarray, episodic_return: float, success: bool) -> None:
         self._step.poll(self.fit_executor)

@@ -34,6 +34,7 @@ Choices where the description leaves room, documented here:
 from __future__ import annotations
 
 import math
+from concurrent.futures import Future
 from typing import Any, Mapping
 
 import numpy as np
@@ -279,6 +280,9 @@ class SetterSolver(Teacher):
         row = np.concatenate([u, [feasibility], z.astype(np.float64)])
         self.pending.setdefault(_key(task), []).append(row)
         return task
+
+    def blocking_result(self, episodes: int) -> Future | None:
+        return self._step.blocking(self.episodes + episodes, self.fit_executor)
 
     def episodic_update(self, task: np.ndarray, episodic_return: float, success: bool) -> None:
         self._step.poll(self.fit_executor)

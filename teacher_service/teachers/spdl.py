@@ -52,6 +52,7 @@ estimated truncated masses.  The trust region stays the closed-form Gaussian KL.
 from __future__ import annotations
 
 import math
+from concurrent.futures import Future
 from typing import Any, Mapping
 
 import numpy as np
@@ -402,6 +403,9 @@ class SPDL(Teacher):
             if record["done"]:
                 episode[2] = True
         self._tick()
+
+    def blocking_result(self, episodes: int) -> Future | None:
+        return self._step.blocking(self.episodes + episodes, self.fit_executor)
 
     def episodic_update(self, task: np.ndarray, episodic_return: float, success: bool) -> None:
         self._step.poll(self.fit_executor)

@@ -288,6 +288,13 @@ class OffPathStep:
     def due(self, count: int) -> bool:
         return self.args is not None and count >= self.install_at
 
+    def blocking(self, count: int, executor: Any) -> Future | None:
+        """The step's future if it is due by ``count`` and not finished yet, else None."""
+        if not self.due(count):
+            return None
+        self.poll(executor)
+        return None if self._future.done() else self._future
+
     def take(self, executor: Any) -> Any:
         """The step's result (waiting for it if needed, the wait timed into ``waits``); the step is no
         longer pending after this."""

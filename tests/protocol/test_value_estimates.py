@@ -64,9 +64,15 @@ def test_bad_value_replies_are_refused(body):
 def train(client: TeacherClient, episodes: int, length: int = 10) -> None:
     for _ in range(episodes):
         task = client.sample_task()
+        landed = client.stats()["step_records"] + length
         client.report_steps([{"task_id": task.id, "reward": 1.0, "done": k == length - 1,
                               "obs": [float(task.id), 0.5] if k == 0 else None} for k in range(length)])
-        time.sleep(0.005)  # let the step batch (a put) arrive before the report (a query), as a real student would
+        # the step batch (a put, not acknowledged) lands before the report (a query), as with a real
+        # student whose episode takes longer than a put; on a loaded machine that needs waiting for
+        deadline = time.monotonic() + 10
+        while client.stats()["step_records"] < landed:
+            assert time.monotonic() < deadline, "the step records never reached the daemon"
+            time.sleep(0.002)
         client.report_episode(task, 5.0, length=length)
 
 
