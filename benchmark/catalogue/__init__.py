@@ -16,9 +16,9 @@ from __future__ import annotations
 from types import MappingProxyType
 from typing import Mapping
 
-from .model import (DATA_FILE, LEVELS, CatalogueError, Experiment, ExperimentUnavailableError, Profile, RunSpec,
-                    StudentVariant, _builtin, catalogue_from_dict, check_students, get_experiment, get_profile,
-                    load_catalogue, read_catalogue_file)
+from .loading import (DATA_FILE, _builtin, catalogue_from_dict, check_students, get_experiment, get_profile,
+                      load_catalogue, read_catalogue_file)
+from .model import LEVELS, CatalogueError, Experiment, ExperimentUnavailableError, Profile, RunSpec, StudentVariant
 
 PROFILES: Mapping[str, Profile] = MappingProxyType(dict(_builtin()[0]))
 
