@@ -15,7 +15,7 @@ from __future__ import annotations
 from concurrent.futures import FIRST_COMPLETED, Future, ThreadPoolExecutor, wait
 from typing import Any, Iterator, Sequence
 
-from .job import JobOptions, run_one, stop_all
+from .job import JobOptions, allow_starts, run_one, stop_all
 
 
 class LocalBackend:
@@ -27,6 +27,7 @@ class LocalBackend:
         self.jobs = jobs
 
     def run(self, specs: Sequence[dict[str, Any]], bench_dir: str, options: JobOptions) -> Iterator[dict[str, Any]]:
+        allow_starts()
         with ThreadPoolExecutor(max_workers=self.jobs, thread_name_prefix="bench-seed") as pool:
             pending: set[Future] = {pool.submit(run_one, spec, bench_dir, options) for spec in specs}
             try:
@@ -62,13 +63,19 @@ class RayBackend:
         if not ray.is_initialized():
             ray.init(address=self.address, include_dashboard=False, log_to_driver=False, **self.init_kwargs)
         task = ray.remote(num_cpus=self.num_cpus, max_retries=0)(run_one)
-        self._refs = [task.remote(spec, bench_dir, options) for spec in specs]
+        run_ids = {}
+        for spec in specs:
+            run_ids[task.remote(spec, bench_dir, options)] = spec["run_id"]
+        self._refs = list(run_ids)
         pending = list(self._refs)
         try:
             while pending:
                 done, pending = ray.wait(pending, num_returns=1, timeout=1.0)
                 for ref in done:
-                    yield ray.get(ref)
+                    try:
+                        yield ray.get(ref)
+                    except ray.exceptions.TaskCancelledError:  # stop(): its student checkpointed
+                        yield {"run_id": run_ids[ref], "status": "interrupted"}
         except BaseException:
             self.stop()
             raise

@@ -88,7 +88,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         outcome = launch(run_dir, specs, args.experiments, args.profile, backend, daemon_host=args.daemon_host,
                          daemon_port=args.daemon_port, connect=args.connect, namespace=args.namespace,
                          threads=args.threads, device=args.device, checkpoint_every=args.checkpoint_every)
-    except (RunDirError, ImportError, ValueError) as e:
+    except (RunDirError, ImportError, ValueError, RuntimeError) as e:  # RuntimeError: the daemon did not start
         print(f"{prog}: {e}", file=sys.stderr)
         return 2
     print(json.dumps({"run_dir": run_dir, "counts": outcome["counts"], "interrupted": outcome["interrupted"],

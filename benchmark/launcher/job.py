@@ -25,6 +25,7 @@ from .rundir import BenchRunDir
 
 _children: set[subprocess.Popen] = set()
 _children_lock = threading.Lock()
+_stopping = threading.Event()  # set by stop_all(): no new student starts in this process
 
 
 @dataclass
@@ -79,12 +80,14 @@ def create_curriculum(spec: dict[str, Any], options: JobOptions) -> None:
 def run_one(spec: dict[str, Any], bench_dir: str, options: JobOptions) -> dict[str, Any]:
     """Run (or resume, or skip) one seed; returns ``{"run_id", "status", ...}`` where status is
     ``done`` (finished now), ``skipped`` (finished before), ``busy`` (another worker holds it),
-    ``interrupted`` (stopped with a checkpoint) or ``failed``."""
+    ``interrupted`` (stopped with a checkpoint), ``not started`` (the launch is stopping) or ``failed``."""
     run_dir = BenchRunDir(bench_dir)
     run_id = spec["run_id"]
     run_path = run_dir.run_path(run_id)
     if run_dir.status(spec) == "done":
         return {"run_id": run_id, "status": "skipped"}
+    if _stopping.is_set():
+        return {"run_id": run_id, "status": "not started"}
     claim = Claim(run_path)
     if not claim.acquire():
         return {"run_id": run_id, "status": "busy"}
@@ -92,13 +95,20 @@ def run_one(spec: dict[str, Any], bench_dir: str, options: JobOptions) -> dict[s
         status = run_dir.status(spec)  # another worker may have finished it before we claimed it
         if status == "done":
             return {"run_id": run_id, "status": "skipped"}
-        create_curriculum(spec, options)
+        try:
+            create_curriculum(spec, options)
+        except Exception as exc:  # no daemon, or it refused the curriculum: this seed fails, the others go on
+            run_dir.record_failure(run_id, -1, f"creating curriculum {spec['curriculum_name']}: {exc}")
+            return {"run_id": run_id, "status": "failed", "returncode": -1, "seconds": 0.0,
+                    "log": f"{run_dir.path / 'failures.jsonl'} ({type(exc).__name__}: {exc})"}
         cmd = student_command(spec, run_path, options, resume=status == "partial")
         env = {**os.environ, "OMP_NUM_THREADS": str(options.threads), "PYTHONUNBUFFERED": "1"}
         started = time.monotonic()
         with open(run_path / "student.log", "ab") as log:
-            process = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=env)
-            with _children_lock:
+            with _children_lock:  # checked under the lock: stop_all() either sees this child or stops it starting
+                if _stopping.is_set():
+                    return {"run_id": run_id, "status": "not started"}
+                process = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=env)
                 _children.add(process)
             try:
                 returncode = process.wait()
@@ -132,9 +142,15 @@ def _read_summary(run_path: Path) -> dict[str, Any]:
 
 
 def stop_all() -> None:
-    """SIGTERM every student process this process started: each checkpoints and exits."""
+    """Start no more students, and SIGTERM every one this process started: each checkpoints and exits."""
     with _children_lock:
+        _stopping.set()
         children = list(_children)
     for child in children:
         if child.poll() is None:
             child.terminate()
+
+
+def allow_starts() -> None:
+    """Undo :func:`stop_all` for a new launch in the same process."""
+    _stopping.clear()

@@ -19,7 +19,7 @@ from collections import Counter
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
-from .job import JobOptions, run_one, stop_all
+from .job import JobOptions, allow_starts, run_one, stop_all
 from .rundir import BenchRunDir
 
 
@@ -131,6 +131,7 @@ def work(bench_dir: str | Path, specs: Sequence[dict[str, Any]], experiments: Se
         stop_all()
 
     previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
+    allow_starts()
     try:
         for spec in specs:
             if stopping:

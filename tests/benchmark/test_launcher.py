@@ -93,6 +93,30 @@ def test_a_killed_launch_resumes_its_seeds_and_keeps_finished_ones(tmp_path):
     assert steps == sorted(steps) and len(set(steps)) == len(steps)
 
 
+def test_ctrl_c_checkpoints_the_running_seed_and_starts_no_other(tmp_path):
+    bench = tmp_path / "bench"
+    selection = ["stump_tracks", "--profile", "smoke", "--teachers", "random", "--levels", "low", "--seeds", "2",
+                 "--checkpoint-every", "500", "--jobs", "1", "--run-dir", str(bench)]
+    launcher = subprocess.Popen([sys.executable, "-m", "tma", "bench", "run", *selection], cwd=ROOT,
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                env={**os.environ, "OMP_NUM_THREADS": "1"})
+    first, second = (bench / "runs" / spec["run_id"] for spec in plan(["stump_tracks"], "smoke", ["random"],
+                                                                       ["low"], 2))
+    deadline = time.monotonic() + 300
+    while not (first / "checkpoint.pt").exists():
+        assert launcher.poll() is None, launcher.communicate()[1][-3000:]
+        assert time.monotonic() < deadline, "the first seed never checkpointed"
+        time.sleep(0.1)
+    launcher.send_signal(signal.SIGINT)
+    out, err = launcher.communicate(timeout=120)
+    assert launcher.returncode == 130, err[-3000:]
+    assert json.loads(out.strip().splitlines()[-1])["interrupted"] is True
+    summary = json.loads((first / "summary.json").read_text())
+    assert summary["interrupted"] and summary["steps"] < 2000  # stopped with a checkpoint, to resume
+    assert not (second / "log.jsonl").exists()  # the queued seed never started
+    assert BenchRunDir(bench).status({"run_id": str(first.relative_to(bench / "runs")), "steps": 2000}) == "partial"
+
+
 def test_ray_backend_runs_a_two_seed_smoke(tmp_path):
     pytest.importorskip("ray")
     bench = tmp_path / "bench"
