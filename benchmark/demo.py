@@ -11,10 +11,10 @@ On loopback, in its own namespace, it starts
 
 then writes a report (``tma bench report``: learning curve, % mastered, curriculum samples over the
 task space, Markdown + HTML) into ``runs/demo-<time>/report``. The default budget (25,000 steps, the
-paper's SAC hyperparameters, the first 10,000 steps random) takes about 4 minutes on 2 cores: long
-enough to see the return climb from falling (about -110) toward standing and walking, far too short
-to master tasks (the paper trains 20M steps). ``--synthetic`` runs the older demo instead: the daemon
-with synthetic students, ADR against Random (:mod:`benchmark.demo_synthetic`).
+paper's SAC hyperparameters, the first 10,000 steps random) takes about 3 minutes on 2 cores: long
+enough for the walker to go from falling within a hundred steps to staying up for whole episodes,
+far too short to walk or master tasks (the paper trains 20M steps). ``--synthetic`` runs the older
+demo instead: the daemon with synthetic students, ADR against Random (:mod:`benchmark.demo_synthetic`).
 """
 
 from __future__ import annotations
