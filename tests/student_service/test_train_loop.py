@@ -310,3 +310,37 @@ def test_tensorboard_mirror_holds_the_logged_scalars(tmp_path):
     assert [e.step for e in acc.Scalars("train/return")] == [e["step"] for e in episodes]
     assert [e.value for e in acc.Scalars("train/return")] == pytest.approx([e["return"] for e in episodes], rel=1e-6)
     assert len(acc.Scalars("timing/steps_per_s")) == 2
+
+
+def test_the_loop_runs_over_the_bus_with_every_teacher(daemon_process, tmp_path):
+    """Every registered teacher behind one daemon, each teaching a short SAC run on Stump Tracks."""
+    import gymnasium
+
+    import env_service
+    from teacher_service.teachers import TEACHERS
+
+    def make_env():
+        return gymnasium.make(env_service.ENV_ID, body="classic_bipedal", max_episode_steps=40,
+                              disable_env_checker=True)
+
+    for name in sorted(TEACHERS):
+        with TeacherClient(f"every-{name}", connect=daemon_process.endpoint, namespace=daemon_process.namespace,
+                           client_id=f"student-{name}") as client:
+            client.wait_until_ready(20)
+            client.create(name, "stump_tracks", "low", seed=1)
+            env = make_env()
+            student = make_student("sac", env.observation_space, env.action_space, seed=0, device="cpu",
+                                   hyperparameters=TINY_SAC)
+            env.close()
+            config = TrainConfig(steps=400, eval_every=0, monitor_every=0, progress=False)
+            trainer = Trainer(student, client, make_env, tmp_path / name, config)
+            trainer.run()
+            episodes = read_log(tmp_path / name, "episode")
+            assert len(episodes) >= 9, name
+            assert len({e["task_id"] for e in episodes}) == len(episodes), name  # each its own task
+            assert client.stats()["episodes"] == len(episodes), name
+            if trainer.needs_steps:  # SPDL: the step records of every episode reach the daemon
+                deadline = time.monotonic() + 20
+                while client.stats()["step_records"] < sum(e["length"] for e in episodes):
+                    assert time.monotonic() < deadline, name
+                    time.sleep(0.05)
