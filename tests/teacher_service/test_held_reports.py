@@ -13,7 +13,7 @@ from protocol import TeacherClient
 from teacher_service.curriculum import Curriculum
 from teacher_service.testing import SlowExecutor
 
-FIT_DELAY_S = 1.0
+FIT_DELAY_S = 2.0
 
 
 def test_a_slow_refit_holds_the_report_that_needs_it_not_the_daemon(daemon_in_process, namespace):
@@ -54,8 +54,10 @@ def test_a_slow_refit_holds_the_report_that_needs_it_not_the_daemon(daemon_in_pr
     assert daemon._held.held >= 2
     held = sorted(report_times)[-2:]
     assert all(t > 0.5 * FIT_DELAY_S for t in held), report_times
-    # and sampling never stood still for anything like the fit's second
-    assert len(sample_times) > 50 and max(sample_times) < 0.3 * FIT_DELAY_S, max(sample_times)
+    # and sampling never stood still for the fit: without holding, samples wait ~FIT_DELAY_S at each
+    # install. (The fit itself runs in a thread of this process here, and its GIL share can delay
+    # a sample by a few hundred ms; the daemon runs fits in another process.)
+    assert len(sample_times) > 50 and max(sample_times) < 0.5 * FIT_DELAY_S, max(sample_times)
 
 
 def test_held_reports_keep_the_run_deterministic(daemon_in_process, namespace, tmp_path):
