@@ -13,6 +13,7 @@ from pathlib import Path
 import pytest
 import yaml
 
+from benchmark.launcher import BenchRunDir
 from teacher_service.launcher import free_tcp_port
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -67,9 +68,12 @@ def test_compose_commands_run_as_local_processes(tmp_path):
         teacher.terminate()
         assert teacher.wait(timeout=30) == 0  # SIGTERM (compose's stop signal) exits cleanly
     bench = tmp_path / "bench"
-    assert all(json.loads(out.strip().splitlines()[-1])["counts"] == {"done": 2} for out, _ in outputs)
     manifest = json.loads((bench / "manifest.json").read_text())
     assert len(manifest["runs"]) == 2
+    # a replica leaves the seeds another one holds and exits when none is left for it: between them,
+    # each seed was run once, and all are done
+    assert sum(out.count(": done in ") for out, _ in outputs) == 2, [out for out, _ in outputs]
+    assert all(BenchRunDir(bench).status(spec) == "done" for spec in manifest["runs"])
     for spec in manifest["runs"]:
         run = bench / "runs" / spec["run_id"]
         summary = json.loads((run / "summary.json").read_text())
