@@ -35,16 +35,15 @@ Choices where the description leaves room, documented here:
 from __future__ import annotations
 
 from collections import deque
-from concurrent.futures import Future
 from typing import Any, Mapping
 
 import numpy as np
 
 from ..knowledge import KnowledgeLevel
 from .base import Hyperparameter, HyperparameterError, Teacher
-from .torch_utils import (OffPathStep, fit_worker_threads, generator_state, linear_layers, load_module_state,
-                          load_optimizer_state, make_generator, mlp, module_state, numpy_mlp, optimizer_state,
-                          require_torch, set_generator_state, torch_seed)
+from .torch_utils import (OffPathStep, OffPathStepTeacher, fit_worker_threads, generator_state, linear_layers,
+                          load_module_state, load_optimizer_state, make_generator, mlp, module_state, numpy_mlp,
+                          optimizer_state, require_torch, set_generator_state, torch_seed)
 
 GENERATOR_HIDDEN = (256, 256)
 DISCRIMINATOR_HIDDEN = (128, 128)
@@ -122,7 +121,7 @@ def _key(task: np.ndarray) -> bytes:
     return (np.asarray(task, dtype=np.float64).reshape(-1) + 0.0).tobytes()  # -0.0 and 0.0 alike
 
 
-class GoalGAN(Teacher):
+class GoalGAN(OffPathStepTeacher, Teacher):
     name = "goal_gan"
     summary = "A GAN generating goals of intermediate difficulty (binary success), with a success buffer."
     levels = frozenset({KnowledgeLevel.LOW, KnowledgeLevel.HIGH})
@@ -237,9 +236,6 @@ class GoalGAN(Teacher):
         self.pending.setdefault(_key(task), []).append([])
         self.queue.extend(task.copy() for _ in range(self.hp["n_rollouts"] - 1))
         return task
-
-    def blocking_result(self, episodes: int) -> Future | None:
-        return self._step.blocking(self.episodes + episodes, self.fit_executor)
 
     def episodic_update(self, task: np.ndarray, episodic_return: float, success: bool) -> None:
         self._step.poll(self.fit_executor)

@@ -34,16 +34,15 @@ Choices where the description leaves room, documented here:
 from __future__ import annotations
 
 import math
-from concurrent.futures import Future
 from typing import Any, Mapping
 
 import numpy as np
 
 from ..knowledge import KnowledgeLevel
 from .base import Hyperparameter, HyperparameterError, Teacher
-from .torch_utils import (OffPathStep, fit_worker_threads, generator_state, linear_layers, load_module_state,
-                          load_optimizer_state, make_generator, mlp, module_state, optimizer_state, require_torch,
-                          set_generator_state, torch_seed)
+from .torch_utils import (OffPathStep, OffPathStepTeacher, fit_worker_threads, generator_state, linear_layers,
+                          load_module_state, load_optimizer_state, make_generator, mlp, module_state, optimizer_state,
+                          require_torch, set_generator_state, torch_seed)
 
 N_BLOCKS = 3
 JUDGE_HIDDEN = (64, 64, 64)
@@ -223,7 +222,7 @@ def _key(task: np.ndarray) -> bytes:
     return (np.asarray(task, dtype=np.float64).reshape(-1) + 0.0).tobytes()
 
 
-class SetterSolver(Teacher):
+class SetterSolver(OffPathStepTeacher, Teacher):
     name = "setter_solver"
     summary = "A conditional RealNVP setter and a success judge, trained on binary success."
     levels = frozenset({KnowledgeLevel.LOW, KnowledgeLevel.HIGH})
@@ -280,9 +279,6 @@ class SetterSolver(Teacher):
         row = np.concatenate([u, [feasibility], z.astype(np.float64)])
         self.pending.setdefault(_key(task), []).append(row)
         return task
-
-    def blocking_result(self, episodes: int) -> Future | None:
-        return self._step.blocking(self.episodes + episodes, self.fit_executor)
 
     def episodic_update(self, task: np.ndarray, episodic_return: float, success: bool) -> None:
         self._step.poll(self.fit_executor)

@@ -52,14 +52,13 @@ estimated truncated masses.  The trust region stays the closed-form Gaussian KL.
 from __future__ import annotations
 
 import math
-from concurrent.futures import Future
 from typing import Any, Mapping
 
 import numpy as np
 
 from ..knowledge import ALL_LEVELS
 from .base import Hyperparameter, Teacher
-from .torch_utils import OffPathStep, fit_worker_threads, require_torch, torch_seed
+from .torch_utils import OffPathStep, OffPathStepTeacher, fit_worker_threads, require_torch, torch_seed
 
 DEFAULT_TRAIN_LAG = 10
 DEFAULT_VALUE_WAIT = 10
@@ -285,7 +284,7 @@ def _key(task: np.ndarray) -> bytes:
     return (np.asarray(task, dtype=np.float64).reshape(-1) + 0.0).tobytes()
 
 
-class SPDL(Teacher):
+class SPDL(OffPathStepTeacher, Teacher):
     name = "spdl"
     summary = "Self-Paced DRL: a Gaussian moved toward a target distribution at the pace of the student's values."
     levels = ALL_LEVELS
@@ -403,9 +402,6 @@ class SPDL(Teacher):
             if record["done"]:
                 episode[2] = True
         self._tick()
-
-    def blocking_result(self, episodes: int) -> Future | None:
-        return self._step.blocking(self.episodes + episodes, self.fit_executor)
 
     def episodic_update(self, task: np.ndarray, episodic_return: float, success: bool) -> None:
         self._step.poll(self.fit_executor)

@@ -243,6 +243,14 @@ def _to_numpy(value: Any) -> Any:
 # --- off-path training steps --------------------------------------------------------------------
 
 
+class OffPathStepTeacher:
+    """Mixin for a teacher whose deferred work is one :class:`OffPathStep`, ``self._step``, due by
+    its episode count ``self.episodes``: says which unfinished step its next updates would install."""
+
+    def blocking_result(self, episodes: int) -> Future | None:
+        return self._step.blocking(self.episodes + episodes, self.fit_executor)  # type: ignore[attr-defined]
+
+
 class OffPathStep:
     """At most one pending pure computation ``fn(*args)``, used once ``count >= install_at``.
 
