@@ -25,7 +25,9 @@ from .rundir import BenchRunDir
 
 def plan(experiments: Sequence[str], profile: str, teachers: Sequence[str] | None = None,
          levels: Sequence[str] | None = None, seeds: int | None = None) -> list[dict[str, Any]]:
-    """The run specs (JSON-safe dicts with ``run_id`` and ``curriculum_name``) of these experiments.
+    """The run specs (JSON-safe dicts with ``run_id`` and ``curriculum_name``) of these experiments,
+    seed-major: every configuration's seed 0 comes before any seed 1, so a benchmark stopped
+    part-way (or still running) has its configurations at equal seed counts.
     Raises :class:`benchmark.catalogue.CatalogueError` for an unknown or unavailable experiment."""
     from benchmark.catalogue import get_experiment
 
@@ -35,6 +37,7 @@ def plan(experiments: Sequence[str], profile: str, teachers: Sequence[str] | Non
         for run in experiment.runs(profile=profile, teachers=list(teachers) if teachers else None,
                                    levels=list(levels) if levels else None, seeds=seeds):
             specs.append({**run.to_dict(), "run_id": run.run_id, "curriculum_name": run.curriculum_name})
+    specs.sort(key=lambda spec: spec["seed"])  # stable: within a seed, the catalogue's order
     return specs
 
 

@@ -173,3 +173,11 @@ def test_claims_exclude_live_owners_and_take_over_dead_ones(tmp_path):
     assert json.loads((tmp_path / "claim.json").read_text())["token"] == third.token
     third.release()
     assert not (tmp_path / "claim.json").exists()
+
+
+def test_the_plan_is_seed_major_so_a_partial_benchmark_has_equal_seeds():
+    specs = plan(["stump_tracks"], "quick", ["random", "alp_gmm"], ["low", "high"], 2)
+    assert [spec["seed"] for spec in specs] == [0, 0, 0, 0, 1, 1, 1, 1]
+    configurations = [[(s["teacher"], s["ek"]) for s in specs if s["seed"] == seed] for seed in (0, 1)]
+    assert configurations[0] == configurations[1]
+    assert configurations[0] == [("random", "low"), ("alp_gmm", "low"), ("random", "high"), ("alp_gmm", "high")]
