@@ -26,6 +26,9 @@ def _add_selection(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--levels", nargs="+", default=None, choices=("none", "low", "high"),
                         help="only these expert-knowledge levels")
     parser.add_argument("--seeds", type=int, default=None, help="only the first N seeds of the profile")
+    parser.add_argument("--random-every-level", action="store_true",
+                        help="run Random at each selected level (default: once per seed, at the first level; "
+                             "Random uses no expert knowledge, so the report borrows it for the others)")
     parser.add_argument("--threads", type=int, default=1, help="torch threads per student (default 1)")
     parser.add_argument("--device", default="cpu", help="student device: cpu, cuda, auto (default cpu)")
     parser.add_argument("--checkpoint-every", type=int, default=None,
@@ -62,7 +65,8 @@ def _plan(args: argparse.Namespace, prog: str) -> list[dict[str, Any]] | None:
 
     from .run import plan
     try:
-        specs = plan(args.experiments, args.profile, args.teachers, args.levels, args.seeds)
+        specs = plan(args.experiments, args.profile, args.teachers, args.levels, args.seeds,
+                     random_every_level=args.random_every_level)
     except (CatalogueError, ValueError, KeyError) as e:
         print(f"{prog}: {e}", file=sys.stderr)
         return None
@@ -116,13 +120,22 @@ def cmd_worker(args: argparse.Namespace) -> int:
     return exit_code(outcome)
 
 
+def _count(n: int) -> str:
+    for scale, suffix in ((1e9, "G"), (1e6, "M"), (1e3, "k")):
+        if n >= scale:
+            return f"{n / scale:.3g}{suffix}"
+    return str(n)
+
+
 def cmd_list(args: argparse.Namespace) -> int:
     from benchmark.catalogue import CatalogueError, load_catalogue
 
+    from .run import plan
     for name, experiment in load_catalogue().items():
         try:
-            n = len(experiment.runs(profile=args.profile))
-            runs = f"{n} runs at the {args.profile} profile"
+            specs = plan([name], args.profile)
+            steps = sum(spec["steps"] for spec in specs)
+            runs = f"{len(specs)} runs, {_count(steps)} env steps at the {args.profile} profile"
         except CatalogueError as e:
             runs = str(e)
         print(f"{name:20s} {getattr(experiment, 'title', '')}: {runs}")

@@ -24,10 +24,15 @@ from .rundir import BenchRunDir
 
 
 def plan(experiments: Sequence[str], profile: str, teachers: Sequence[str] | None = None,
-         levels: Sequence[str] | None = None, seeds: int | None = None) -> list[dict[str, Any]]:
+         levels: Sequence[str] | None = None, seeds: int | None = None,
+         random_every_level: bool = False) -> list[dict[str, Any]]:
     """The run specs (JSON-safe dicts with ``run_id`` and ``curriculum_name``) of these experiments,
     seed-major: every configuration's seed 0 comes before any seed 1, so a benchmark stopped
     part-way (or still running) has its configurations at equal seed counts.
+
+    Random uses no expert knowledge, so its runs at two levels of one experiment, student variant
+    and seed would be the same run twice: only the first selected level's is kept (the report
+    borrows it as the other levels' baseline) unless ``random_every_level``.
     Raises :class:`benchmark.catalogue.CatalogueError` for an unknown or unavailable experiment."""
     from benchmark.catalogue import get_experiment
 
@@ -37,8 +42,23 @@ def plan(experiments: Sequence[str], profile: str, teachers: Sequence[str] | Non
         for run in experiment.runs(profile=profile, teachers=list(teachers) if teachers else None,
                                    levels=list(levels) if levels else None, seeds=seeds):
             specs.append({**run.to_dict(), "run_id": run.run_id, "curriculum_name": run.curriculum_name})
+    if not random_every_level:
+        specs = _one_random_level(specs)
     specs.sort(key=lambda spec: spec["seed"])  # stable: within a seed, the catalogue's order
     return specs
+
+
+def _one_random_level(specs: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    kept: list[dict[str, Any]] = []
+    seen: set[tuple[Any, ...]] = set()
+    for spec in specs:
+        if spec["teacher"] == "random":
+            key = (spec["experiment"], spec["variant"], spec["seed"])
+            if key in seen:
+                continue
+            seen.add(key)
+        kept.append(spec)
+    return kept
 
 
 def bench_namespace(bench_dir: str | Path) -> str:

@@ -11,6 +11,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 pytest.importorskip("torch")
@@ -177,7 +178,31 @@ def test_claims_exclude_live_owners_and_take_over_dead_ones(tmp_path):
 
 def test_the_plan_is_seed_major_so_a_partial_benchmark_has_equal_seeds():
     specs = plan(["stump_tracks"], "quick", ["random", "alp_gmm"], ["low", "high"], 2)
-    assert [spec["seed"] for spec in specs] == [0, 0, 0, 0, 1, 1, 1, 1]
+    assert [spec["seed"] for spec in specs] == [0, 0, 0, 1, 1, 1]
     configurations = [[(s["teacher"], s["ek"]) for s in specs if s["seed"] == seed] for seed in (0, 1)]
     assert configurations[0] == configurations[1]
-    assert configurations[0] == [("random", "low"), ("alp_gmm", "low"), ("random", "high"), ("alp_gmm", "high")]
+    # Random runs once per seed, at the first selected level: it uses no expert knowledge
+    assert configurations[0] == [("random", "low"), ("alp_gmm", "low"), ("alp_gmm", "high")]
+
+
+def test_random_at_every_level_on_request_and_each_level_samples_the_same_tasks():
+    specs = plan(["mostly_unfeasible"], "quick", ["random"], None, 1, random_every_level=True)
+    assert [s["ek"] for s in specs] == ["none", "low", "high"]
+    assert [s["ek"] for s in plan(["mostly_unfeasible"], "quick", ["random"], None, 1)] == ["none"]
+    from benchmark.catalogue import RunSpec
+    from teacher_service.local import LocalTeacher
+
+    streams = []
+    for spec in specs:
+        with LocalTeacher(**RunSpec.from_dict(spec).create_kwargs()) as teacher:
+            streams.append(np.array([teacher.sample_task().params for _ in range(50)]))
+    assert np.array_equal(streams[0], streams[1]) and np.array_equal(streams[0], streams[2])
+
+
+def test_bench_list_counts_the_runs_a_launch_would_start():
+    out = tma("bench", "list", "--profile", "paper", timeout=120)
+    assert out.returncode == 0, out.stderr[-2000:]
+    rows = {line.split()[0]: line for line in out.stdout.splitlines()}
+    # Stump Tracks: 5 + 8 + 8 configurations x 32 seeds, less Random at two of its three levels
+    assert f"{(5 + 8 + 8 - 2) * 32} runs, 12.2G env steps" in rows["stump_tracks"]
+    assert "Parkour is not available yet" in rows["parkour"]
