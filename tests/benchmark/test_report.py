@@ -266,7 +266,9 @@ def test_compare_paper_difference_and_spread(report):
     assert adr["welch_p"] == pytest.approx(welch_p_from_stats(62.0, 2.0, 3, 43.4, 7.2, 32))
     md = result.markdown.read_text()
     assert "47.1 ± 13.9 (Table 3)" in md and "-2.1" in md and "+18.6" in md
-    assert "| ADR | Stump Tracks | sac-classic_bipedal | High EK | 62.0 ± 2.0 | 3 | 43.4 ± 7.2 (Table 3) | +18.6 | no |" in md
+    assert "| ADR | Stump Tracks | sac-classic_bipedal | High EK | 62.0 ± 2.0 | 3 | 3k | 43.4 ± 7.2 (Table 3) | +18.6 | no |" in md
+    assert adr["steps"] == 3000 and alp["steps"] == 2000  # one of its runs stopped after its 2k evaluation
+    assert re.search(r"Our runs stop at [0-9k, ]*3k steps, the paper's at 20M", md)
     assert within_spread(10.0, None, 12.0, 2.0) and not within_spread(10.0, None, 12.5, 2.0)
 
 
