@@ -19,13 +19,30 @@ from typing import Any
 PROG = "tma bench"
 
 
+def _seeds(text: str) -> int | list[int]:
+    """``--seeds``: a count, an inclusive range ``A-B``, or a comma-separated list."""
+    try:
+        if "-" in text:
+            first, last = (int(part) for part in text.split("-"))
+            if last < first:
+                raise ValueError
+            return list(range(first, last + 1))
+        if "," in text:
+            return [int(part) for part in text.split(",")]
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a count N, a range A-B or a list A,B,...; got {text!r}") from None
+
+
 def _add_selection(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("experiments", nargs="+", metavar="EXPERIMENT", help="catalogue names (tma bench list)")
     parser.add_argument("--profile", default="quick", help="paper, quick or smoke (default quick)")
     parser.add_argument("--teachers", nargs="+", default=None, help="only these teachers")
     parser.add_argument("--levels", nargs="+", default=None, choices=("none", "low", "high"),
                         help="only these expert-knowledge levels")
-    parser.add_argument("--seeds", type=int, default=None, help="only the first N seeds of the profile")
+    parser.add_argument("--seeds", type=_seeds, default=None, metavar="N|A-B|A,B,...",
+                        help="N: the first N seeds of the profile; A-B or A,B,...: these seeds (to split a "
+                             "benchmark's seeds between machines or launches)")
     parser.add_argument("--random-every-level", action="store_true",
                         help="run Random at each selected level (default: once per seed, at the first level; "
                              "Random uses no expert knowledge, so the report borrows it for the others)")

@@ -24,7 +24,7 @@ from .rundir import BenchRunDir
 
 
 def plan(experiments: Sequence[str], profile: str, teachers: Sequence[str] | None = None,
-         levels: Sequence[str] | None = None, seeds: int | None = None,
+         levels: Sequence[str] | None = None, seeds: int | Sequence[int] | None = None,
          random_every_level: bool = False) -> list[dict[str, Any]]:
     """The run specs (JSON-safe dicts with ``run_id`` and ``curriculum_name``) of these experiments,
     seed-major: every configuration's seed 0 comes before any seed 1, so a benchmark stopped

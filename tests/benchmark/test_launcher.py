@@ -206,3 +206,15 @@ def test_bench_list_counts_the_runs_a_launch_would_start():
     # Stump Tracks: 5 + 8 + 8 configurations x 32 seeds, less Random at two of its three levels
     assert f"{(5 + 8 + 8 - 2) * 32} runs, 12.2G env steps" in rows["stump_tracks"]
     assert "Parkour is not available yet" in rows["parkour"]
+
+
+def test_seeds_take_a_count_a_range_or_a_list():
+    from benchmark.launcher.cli import _seeds
+
+    assert _seeds("2") == 2 and _seeds("1-3") == [1, 2, 3] and _seeds("4,1") == [4, 1]
+    specs = plan(["stump_tracks"], "quick", ["random", "alp_gmm"], ["low"], _seeds("1-2"))
+    assert [(s["teacher"], s["seed"]) for s in specs] == [("random", 1), ("alp_gmm", 1), ("random", 2),
+                                                          ("alp_gmm", 2)]
+    for bad in ("3-1", "x", "1-", "-1"):
+        out = tma("bench", "run", "stump_tracks", "--seeds", bad, timeout=60)
+        assert out.returncode == 2 and "expected a count N, a range A-B or a list A,B,..." in out.stderr, bad
