@@ -344,3 +344,29 @@ def test_the_loop_runs_over_the_bus_with_every_teacher(daemon_process, tmp_path)
                 while client.stats()["step_records"] < sum(e["length"] for e in episodes):
                     assert time.monotonic() < deadline, name
                     time.sleep(0.05)
+
+
+def test_a_daemon_teacher_and_an_in_process_teacher_give_the_same_run(daemon_process, tmp_path):
+    """The same seeds give the same run wherever the teacher lives: episodes (tasks, returns,
+    lengths) and evaluations are equal bit for bit, with ALP-GMM refitting on the way (deferred
+    fits install at fixed episode counts in both places)."""
+    common = ["--ek", "low", "--teacher-hp", "n=10", "--teacher-hp", "fit_lag=3", "--steps", "1500",
+              "--seed", "4", "--max-episode-steps", "60", "--eval-every", "750", "--eval-tasks", "3",
+              "--monitor-every", "0", "--threads", "1", "--no-progress", "--device", "cpu",
+              "--hp", "batch_size=32", "--hp", "random_steps=300", "--hp", "learning_starts=300",
+              "--hp", "hidden_sizes=[32,32]"]
+    remote = ["--teacher-curriculum", "same-run", "--create", "alp_gmm", "--connect", daemon_process.endpoint,
+              "--namespace", daemon_process.namespace]
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    logs = {}
+    for where, selection in (("daemon", remote), ("local", ["--teacher", "local:alp_gmm"])):
+        run_dir = tmp_path / where
+        cmd = [sys.executable, "-m", "tma", "student", "train", *selection, *common, "--run-dir", str(run_dir)]
+        out = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=ROOT, env=env)
+        assert out.returncode == 0, out.stderr[-3000:]
+        logs[where] = {kind: [{k: r[k] for k in sorted(r) if k not in {"seconds"}} for r in read_log(run_dir, kind)]
+                       for kind in ("episode", "eval")}
+    assert len(logs["local"]["episode"]) >= 25 and len(logs["local"]["eval"]) == 2
+    assert logs["daemon"] == logs["local"]
+    with TeacherClient("same-run", connect=daemon_process.endpoint, namespace=daemon_process.namespace) as client:
+        assert client.describe()["teacher"]["state"]["n_fits"] >= 2  # it steered by fitted mixtures, not only at random
