@@ -22,7 +22,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     run = bench_sub.add_parser("run", help="run catalogue experiments: one daemon, seeds as student processes")
     worker = bench_sub.add_parser("worker", help="take and run pending seeds of a run dir (compose replicas)")
     listing = bench_sub.add_parser("list", help="the experiment catalogue")
-    launcher_cli.add_arguments(run, worker, listing)
+    status = bench_sub.add_parser("status", help="where each run of a benchmark run dir stands")
+    launcher_cli.add_arguments(run, worker, listing, status)
 
     from .report import cli as report_cli
     report = bench_sub.add_parser("report", help="tables, statistics and figures of benchmark runs")

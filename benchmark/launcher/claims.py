@@ -33,6 +33,23 @@ def _pid_alive(pid: int) -> bool:
     return True
 
 
+def _stale(path: Path) -> bool:
+    try:
+        owner = json.loads(path.read_text())
+        age = time.time() - path.stat().st_mtime
+    except (OSError, json.JSONDecodeError):
+        return True  # vanished or half-written by a dead owner
+    if owner.get("host") == platform.node() and not _pid_alive(int(owner.get("pid", 0))):
+        return True
+    return age > STALE_S
+
+
+def is_claimed(run_path: Path) -> bool:
+    """Whether a live worker holds this run now (its student is running)."""
+    path = run_path / CLAIM
+    return path.exists() and not _stale(path)
+
+
 class Claim:
     def __init__(self, run_path: Path):
         self.path = run_path / CLAIM
@@ -41,14 +58,7 @@ class Claim:
         self._thread: threading.Thread | None = None
 
     def _is_stale(self) -> bool:
-        try:
-            owner = json.loads(self.path.read_text())
-            age = time.time() - self.path.stat().st_mtime
-        except (OSError, json.JSONDecodeError):
-            return True  # vanished or half-written by a dead owner
-        if owner.get("host") == platform.node() and not _pid_alive(int(owner.get("pid", 0))):
-            return True
-        return age > STALE_S
+        return _stale(self.path)
 
     def acquire(self) -> bool:
         """Take the claim; False when a live owner holds it."""

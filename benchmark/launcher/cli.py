@@ -50,10 +50,12 @@ def _add_selection(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--device", default="cpu", help="student device: cpu, cuda, auto (default cpu)")
     parser.add_argument("--checkpoint-every", type=int, default=None,
                         help="student checkpoint period in steps (default: a tenth of the budget, 1k-50k)")
+    parser.add_argument("--progress-every", type=float, default=300.0, metavar="SECONDS",
+                        help="print where each running seed stands this often (default 300; 0: never)")
 
 
 def add_arguments(run: argparse.ArgumentParser, worker: argparse.ArgumentParser,
-                  listing: argparse.ArgumentParser) -> None:
+                  listing: argparse.ArgumentParser, status: argparse.ArgumentParser) -> None:
     _add_selection(run)
     run.add_argument("--run-dir", default=None, help="default runs/bench-<profile>-<experiments>")
     run.add_argument("--jobs", type=int, default=1, help="seeds run at once (local backend)")
@@ -75,6 +77,10 @@ def add_arguments(run: argparse.ArgumentParser, worker: argparse.ArgumentParser,
 
     listing.add_argument("--profile", default="quick")
     listing.set_defaults(func=cmd_list)
+
+    status.add_argument("run_dir", metavar="RUN_DIR", help="a tma bench run directory")
+    status.add_argument("--json", action="store_true", help="one JSON object instead of lines")
+    status.set_defaults(func=cmd_status)
 
 
 def _plan(args: argparse.Namespace, prog: str) -> list[dict[str, Any]] | None:
@@ -108,7 +114,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         backend = LocalBackend(args.jobs) if args.backend == "local" else RayBackend(args.ray_address)
         outcome = launch(run_dir, specs, args.experiments, args.profile, backend, daemon_host=args.daemon_host,
                          daemon_port=args.daemon_port, connect=args.connect, namespace=args.namespace,
-                         threads=args.threads, device=args.device, checkpoint_every=args.checkpoint_every)
+                         threads=args.threads, device=args.device, checkpoint_every=args.checkpoint_every,
+                         progress_every=args.progress_every)
     except (RunDirError, ImportError, ValueError, RuntimeError) as e:  # RuntimeError: the daemon did not start
         print(f"{prog}: {e}", file=sys.stderr)
         return 2
@@ -129,7 +136,8 @@ def cmd_worker(args: argparse.Namespace) -> int:
     options = JobOptions(connect=args.connect, namespace=args.namespace, threads=args.threads, device=args.device,
                          checkpoint_every=args.checkpoint_every)
     try:
-        outcome = work(args.run_dir, specs, args.experiments, args.profile, options)
+        outcome = work(args.run_dir, specs, args.experiments, args.profile, options,
+                       progress_every=args.progress_every)
     except RunDirError as e:
         print(f"{prog}: {e}", file=sys.stderr)
         return 2
@@ -156,4 +164,23 @@ def cmd_list(args: argparse.Namespace) -> int:
         except CatalogueError as e:
             runs = str(e)
         print(f"{name:20s} {getattr(experiment, 'title', '')}: {runs}")
+    return 0
+
+
+def cmd_status(args: argparse.Namespace) -> int:
+    from .progress import read_all, status_lines
+    from .rundir import BenchRunDir, RunDirError
+
+    run_dir = BenchRunDir(args.run_dir)
+    try:
+        if run_dir.read_manifest() is None:
+            print(f"{PROG} status: {args.run_dir} is not a benchmark run dir (no manifest.json)", file=sys.stderr)
+            return 2
+        if args.json:
+            print(json.dumps({"run_dir": args.run_dir, "runs": [p.as_dict() for p in read_all(run_dir)]}))
+        else:
+            print("\n".join(status_lines(run_dir)))
+    except RunDirError as e:
+        print(f"{PROG} status: {e}", file=sys.stderr)
+        return 2
     return 0

@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any, Callable, Sequence
 
 from .job import JobOptions, allow_starts, run_one, stop_all
+from .progress import ProgressPrinter
 from .rundir import BenchRunDir
 
 
@@ -94,7 +95,8 @@ def _describe(result: dict[str, Any], index: int, total: int) -> str:
 def launch(bench_dir: str | Path, specs: Sequence[dict[str, Any]], experiments: Sequence[str], profile: str,
            backend: Any, *, daemon_host: str = "127.0.0.1", daemon_port: int | None = None,
            connect: Sequence[str] | None = None, namespace: str | None = None, threads: int = 1,
-           device: str = "cpu", checkpoint_every: int | None = None, say: Say = _print) -> dict[str, Any]:
+           device: str = "cpu", checkpoint_every: int | None = None, progress_every: float = 0.0,
+           say: Say = _print) -> dict[str, Any]:
     """Run every seed of ``specs`` not done yet; returns ``{"counts": {...}, "results": [...],
     "interrupted": bool}``. With ``connect`` the seeds use that daemon instead of starting one."""
     from teacher_service.launcher import DaemonProcess, free_tcp_port
@@ -126,9 +128,10 @@ def launch(bench_dir: str | Path, specs: Sequence[dict[str, Any]], experiments: 
         options = JobOptions(connect=list(connect), namespace=namespace, threads=threads, device=device,
                              checkpoint_every=checkpoint_every)
         started = time.monotonic()
-        for index, result in enumerate(backend.run(todo, str(run_dir.path), options), 1):
-            outcome["results"].append(result)
-            say(_describe(result, index, len(todo)))
+        with ProgressPrinter(run_dir, todo, progress_every, say):
+            for index, result in enumerate(backend.run(todo, str(run_dir.path), options), 1):
+                outcome["results"].append(result)
+                say(_describe(result, index, len(todo)))
         outcome["seconds"] = round(time.monotonic() - started, 1)
     finally:
         if daemon is not None:
@@ -141,7 +144,7 @@ def launch(bench_dir: str | Path, specs: Sequence[dict[str, Any]], experiments: 
 
 
 def work(bench_dir: str | Path, specs: Sequence[dict[str, Any]], experiments: Sequence[str], profile: str,
-         options: JobOptions, say: Say = _print) -> dict[str, Any]:
+         options: JobOptions, progress_every: float = 0.0, say: Say = _print) -> dict[str, Any]:
     """One ``tma bench worker``: take the runs nobody holds, one after another, until none is left."""
     run_dir = BenchRunDir(bench_dir)
     run_dir.record(experiments, profile, specs)
@@ -156,13 +159,14 @@ def work(bench_dir: str | Path, specs: Sequence[dict[str, Any]], experiments: Se
     previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
     allow_starts()
     try:
-        for spec in specs:
-            if stopping:
-                break
-            result = run_one(spec, str(run_dir.path), options)
-            if result["status"] != "busy":
-                say(_describe(result, len(results) + 1, len(specs)))
-            results.append(result)
+        with ProgressPrinter(run_dir, specs, progress_every, say):
+            for spec in specs:
+                if stopping:
+                    break
+                result = run_one(spec, str(run_dir.path), options)
+                if result["status"] != "busy":
+                    say(_describe(result, len(results) + 1, len(specs)))
+                results.append(result)
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)

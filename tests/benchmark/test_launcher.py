@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -36,9 +37,16 @@ def episode_lines(run_path: Path) -> list[dict]:
 
 def test_smoke_run_end_to_end_then_nothing_is_rerun(tmp_path):
     bench = tmp_path / "bench"
-    out = tma("bench", "run", *SELECTION, "--jobs", "2", "--run-dir", str(bench))
+    out = tma("bench", "run", *SELECTION, "--jobs", "2", "--run-dir", str(bench), "--progress-every", "1")
     assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-3000:]
     assert json.loads(out.stdout.strip().splitlines()[-1])["counts"] == {"done": 4}
+    # progress lines while seeds ran: the totals, then one line per running seed
+    assert re.search(r"^progress \d\d:\d\d: 4 runs: \d done, [12] running", out.stdout, re.M), out.stdout[-2000:]
+    assert re.search(r"^  stump_tracks/sac-classic_bipedal/\w+-low/seed-\d: running, [\d.k]+/2k steps", out.stdout,
+                     re.M)
+    status = tma("bench", "status", str(bench), timeout=60)
+    assert status.returncode == 0 and status.stdout.splitlines()[0] == \
+        "4 runs: 4 done, 0 running, 0 partial, 0 new; 8k of 8k steps (100%)"
     manifest = json.loads((bench / "manifest.json").read_text())
     assert manifest["format"] == "tma-bench-run/1" and manifest["profile"] == "smoke"
     assert manifest["experiments"] == ["stump_tracks"] and manifest["code_version"]["git_commit"]
