@@ -2,7 +2,8 @@
 #   EXPERIMENT=stump_tracks PROFILE=quick docker compose -f docker/compose.yaml up --build --scale student=4
 #   docker compose -f docker/compose.yaml run --rm report      # tma bench report on the results
 # Each student replica runs `tma bench worker`: it takes the seeds nobody holds (a claim file per
-# seed), one after another, until none is left; `docker compose up` again resumes interrupted seeds
+# seed), one after another, and stays while other replicas hold seeds, taking over those of a
+# replica that died, until every seed is done; `docker compose up` again resumes interrupted seeds
 # from their checkpoints and never reruns a finished one. The daemon listens inside the compose
 # network only; its state and every seed's logs live in the named volume `bench-runs`.
 name: teachmyagent

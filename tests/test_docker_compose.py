@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import platform
 import re
 import subprocess
 import sys
@@ -70,8 +71,8 @@ def test_compose_commands_run_as_local_processes(tmp_path):
     bench = tmp_path / "bench"
     manifest = json.loads((bench / "manifest.json").read_text())
     assert len(manifest["runs"]) == 2
-    # a replica leaves the seeds another one holds and exits when none is left for it: between them,
-    # each seed was run once, and all are done
+    # a replica leaves the seeds another one holds, and both stay until every seed is done: between
+    # them, each seed was run once
     assert sum(out.count(": done in ") for out, _ in outputs) == 2, [out for out, _ in outputs]
     assert all(BenchRunDir(bench).status(spec) == "done" for spec in manifest["runs"])
     for spec in manifest["runs"]:
@@ -85,3 +86,40 @@ def test_compose_commands_run_as_local_processes(tmp_path):
                             capture_output=True, text=True, timeout=120, env=env)
     assert report.returncode == 0, report.stderr[-2000:]
     assert (bench / "report" / "report.md").exists() and (bench / "report" / "report.html").exists()
+
+
+def test_a_replica_takes_over_the_seed_of_a_replica_that_died(tmp_path):
+    """A claim whose owner is gone (here: a process killed while the worker waits) goes stale, and
+    the waiting worker runs that seed instead of exiting with it unfinished."""
+    pytest.importorskip("torch")
+    from benchmark.launcher import plan
+
+    port = free_tcp_port()
+    services = COMPOSE["services"]
+    variables = {"PROFILE": "smoke", "EXPERIMENT": "stump_tracks"}
+    selection = ["--teachers", "random", "--levels", "low", "--seeds", "1"]
+    (spec,) = plan(["stump_tracks"], "smoke", ["random"], ["low"], 1)
+    run = tmp_path / "bench" / "runs" / spec["run_id"]
+    run.mkdir(parents=True)
+    owner = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(600)"])  # the other replica
+    (run / "claim.json").write_text(json.dumps({"host": platform.node(), "pid": owner.pid, "token": "other"}))
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    teacher = subprocess.Popen(localise(services["teacher"]["command"], port, tmp_path, variables),
+                               stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, env=env)
+    try:
+        assert b"ready" in teacher.stdout.readline()
+        worker = subprocess.Popen(localise(services["student"]["command"], port, tmp_path, variables) + selection
+                                  + ["--poll-every", "0.5"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                  text=True, env=env)
+        first = worker.stdout.readline()
+        assert first.startswith("waiting: 1 run(s) held by other workers"), first + worker.stderr.read()[-2000:]
+        owner.kill()
+        owner.wait()
+        out, err = worker.communicate(timeout=300)
+        assert worker.returncode == 0, err[-2000:]
+    finally:
+        owner.kill()
+        teacher.terminate()
+        teacher.wait(timeout=30)
+    assert ": done in " in out and json.loads(out.strip().splitlines()[-1])["counts"] == {"done": 1}
+    assert BenchRunDir(tmp_path / "bench").status(spec) == "done"

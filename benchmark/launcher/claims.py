@@ -3,8 +3,9 @@ same seed twice (``tma bench worker`` replicas under docker compose, two launche
 
 A claim is ``claim.json`` in the run's directory, created under a file lock, holding the owner's host, pid
 and a token; its owner touches it every ``HEARTBEAT_S`` while the student runs. A claim is stale,
-and may be taken over, when its owner's process is gone (same host) or it has not been touched
-for ``STALE_S`` (any host: a container that died).
+and may be taken over, when its owner's process is gone (same host; or the pid is ours but the
+claim is not, as after a container restart), or it has not been touched for ``STALE_S`` (any host:
+a container that died).
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ from pathlib import Path
 CLAIM = "claim.json"
 HEARTBEAT_S = 10.0
 STALE_S = 60.0
+_live_tokens: set[str] = set()  # the claims this process holds now
 
 
 def _pid_alive(pid: int) -> bool:
@@ -39,8 +41,12 @@ def _stale(path: Path) -> bool:
         age = time.time() - path.stat().st_mtime
     except (OSError, json.JSONDecodeError):
         return True  # vanished or half-written by a dead owner
-    if owner.get("host") == platform.node() and not _pid_alive(int(owner.get("pid", 0))):
-        return True
+    if owner.get("host") == platform.node():
+        pid = int(owner.get("pid", 0))
+        if not _pid_alive(pid):
+            return True
+        if pid == os.getpid() and owner.get("token") not in _live_tokens:
+            return True  # our pid but not our claim: a previous incarnation's (a restarted container)
     return age > STALE_S
 
 
@@ -73,6 +79,7 @@ class Claim:
                 self.path.unlink()
             with open(self.path, "x") as f:
                 f.write(body)
+            _live_tokens.add(self.token)
         self._thread = threading.Thread(target=self._beat, name="claim-heartbeat", daemon=True)
         self._thread.start()
         return True
@@ -85,6 +92,7 @@ class Claim:
                 return
 
     def release(self) -> None:
+        _live_tokens.discard(self.token)
         self._stop.set()
         if self._thread is not None:
             self._thread.join()

@@ -1,12 +1,15 @@
-"""``tma bench run`` and ``tma bench worker``: the command lines of the benchmark launcher.
+"""``tma bench run | worker | status | list``: the command lines of the benchmark launcher.
 
     tma bench run stump_tracks --profile quick --jobs 2 [--teachers random alp_gmm] [--levels low]
                   [--seeds 2] [--run-dir runs/bench-quick] [--backend local|ray]
     tma bench worker --run-dir /runs/bench stump_tracks --profile quick --connect tcp/teacher:7447
+    tma bench status RUN_DIR
+    tma bench list [--profile paper]
 
 ``run`` starts its own teacher daemon (state in ``RUN_DIR/daemon``) unless ``--connect`` names
-one. ``worker`` never starts a daemon: it takes the runs nobody holds until none is left, which is
-what each ``docker compose up --scale student=N`` replica does.
+one. ``worker`` never starts a daemon: it takes the runs nobody holds, and stays while other
+workers hold runs (taking over any whose worker died) until every run is done, which is what each
+``docker compose up --scale student=N`` replica does.
 """
 
 from __future__ import annotations
@@ -73,6 +76,8 @@ def add_arguments(run: argparse.ArgumentParser, worker: argparse.ArgumentParser,
     worker.add_argument("--run-dir", required=True)
     worker.add_argument("--connect", action="append", required=True, help="the teacher daemon's endpoint")
     worker.add_argument("--namespace", default=None)
+    worker.add_argument("--poll-every", type=float, default=30.0, metavar="SECONDS",
+                        help="while other workers hold runs, look for stale claims this often (default 30)")
     worker.set_defaults(func=cmd_worker)
 
     listing.add_argument("--profile", default="quick")
@@ -137,7 +142,7 @@ def cmd_worker(args: argparse.Namespace) -> int:
                          checkpoint_every=args.checkpoint_every)
     try:
         outcome = work(args.run_dir, specs, args.experiments, args.profile, options,
-                       progress_every=args.progress_every)
+                       progress_every=args.progress_every, poll_s=args.poll_every)
     except RunDirError as e:
         print(f"{prog}: {e}", file=sys.stderr)
         return 2

@@ -14,6 +14,7 @@ from __future__ import annotations
 import hashlib
 import signal
 import socket
+import threading
 import time
 from collections import Counter
 from pathlib import Path
@@ -144,33 +145,52 @@ def launch(bench_dir: str | Path, specs: Sequence[dict[str, Any]], experiments: 
 
 
 def work(bench_dir: str | Path, specs: Sequence[dict[str, Any]], experiments: Sequence[str], profile: str,
-         options: JobOptions, progress_every: float = 0.0, say: Say = _print) -> dict[str, Any]:
-    """One ``tma bench worker``: take the runs nobody holds, one after another, until none is left."""
+         options: JobOptions, progress_every: float = 0.0, poll_s: float = 30.0,
+         say: Say = _print) -> dict[str, Any]:
+    """One ``tma bench worker``: take the runs nobody holds, one after another. While runs that
+    other workers hold are left, look again every ``poll_s``: a worker that died leaves a claim that
+    goes stale, and its seed is taken over from its checkpoint. Ends when every run is done, or
+    failed in this worker (not retried here), or on SIGTERM / SIGINT."""
     run_dir = BenchRunDir(bench_dir)
     run_dir.record(experiments, profile, specs)
     results: list[dict[str, Any]] = []
-    stopping = False
+    failed: set[str] = set()
+    stop = threading.Event()
+    last_said = 0
 
     def on_signal(*_: Any) -> None:
-        nonlocal stopping
-        stopping = True
+        stop.set()
         stop_all()
 
     previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
     allow_starts()
     try:
         with ProgressPrinter(run_dir, specs, progress_every, say):
-            for spec in specs:
-                if stopping:
+            while not stop.is_set():
+                held_elsewhere = 0
+                for spec in specs:
+                    if stop.is_set():
+                        break
+                    if spec["run_id"] in failed or run_dir.status(spec) == "done":
+                        continue
+                    result = run_one(spec, str(run_dir.path), options)
+                    if result["status"] == "busy":
+                        held_elsewhere += 1
+                        continue
+                    if result["status"] == "failed":
+                        failed.add(spec["run_id"])
+                    results.append(result)
+                    say(_describe(result, len(results), len(specs)))
+                if not held_elsewhere:
                     break
-                result = run_one(spec, str(run_dir.path), options)
-                if result["status"] != "busy":
-                    say(_describe(result, len(results) + 1, len(specs)))
-                results.append(result)
+                if held_elsewhere != last_said:
+                    say(f"waiting: {held_elsewhere} run(s) held by other workers; looking every {poll_s:g} s")
+                    last_said = held_elsewhere
+                stop.wait(poll_s)
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
-    return {"results": results, "interrupted": stopping,
+    return {"results": results, "interrupted": stop.is_set(),
             "counts": dict(Counter(run_dir.status(spec) for spec in specs))}
 
 

@@ -182,6 +182,11 @@ def test_claims_exclude_live_owners_and_take_over_dead_ones(tmp_path):
     assert json.loads((tmp_path / "claim.json").read_text())["token"] == third.token
     third.release()
     assert not (tmp_path / "claim.json").exists()
+    # our own pid on a claim we do not hold: a previous incarnation's, as in a restarted container
+    (tmp_path / "claim.json").write_text(json.dumps({"host": os.uname().nodename, "pid": os.getpid(), "token": "y"}))
+    fourth = Claim(tmp_path)
+    assert fourth.acquire() and not Claim(tmp_path).acquire()  # and the one we hold stays ours
+    fourth.release()
 
 
 def test_the_plan_is_seed_major_so_a_partial_benchmark_has_equal_seeds():
