@@ -4,7 +4,6 @@ evaluation, read from the tails of files that students are writing."""
 from __future__ import annotations
 
 import json
-import os
 import platform
 import subprocess
 import sys
@@ -42,16 +41,19 @@ def bench(tmp_path):
     done, running, partial, _new = (run_dir.run_path(s["run_id"]) for s in specs)
     write_log(done, [episode(999_900), evaluation(1_000_000, 23.0)])
     (done / "summary.json").write_text(json.dumps({"steps": 1_000_000, "interrupted": False}))
-    # running: a live claim (this process), a timing record, an eval far back beyond the first chunk
+    # running: a live claim (another process), a timing record, an eval far back beyond the first chunk
     records = [episode(s) for s in range(100, 200_001, 100)] + [evaluation(200_000, 4.0)]
     records += [episode(s) for s in range(200_100, 250_001, 100)]
     records += [{"kind": "timing", "step": 250_000, "steps_per_s": 150.0, "time": time.time()}]
     write_log(running, records, trailing='{"kind":"episode","step":25')  # a half-written last line
     assert (running / "log.jsonl").stat().st_size > 4 * CHUNK
-    (running / "claim.json").write_text(json.dumps({"host": platform.node(), "pid": os.getpid(), "token": "t"}))
+    owner = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(600)"])  # the live worker
+    (running / "claim.json").write_text(json.dumps({"host": platform.node(), "pid": owner.pid, "token": "t"}))
     write_log(partial, [episode(40_000)])
     (partial / "checkpoint.pt").write_bytes(b"x")
-    return run_dir, specs
+    yield run_dir, specs
+    owner.kill()
+    owner.wait()
 
 
 def test_each_runs_state_steps_rate_and_last_evaluation(bench):
