@@ -16,9 +16,9 @@ Welch test from both means, stds and seed counts (:func:`.stats.welch_p_from_sta
 seed counts: 32 per cell in Tables 3-6, 128 for the diverse students, 16 per body and 48 overall in
 Table 7), ``None`` below 2 seeds of ours.
 
-Every cell of the paper is at 20M steps.  ``steps`` is the step of our earliest final evaluation in
-the population; below 20M the difference mostly measures the shorter budget, and the table's
-caption says so.
+Every cell of the paper is at 20M steps.  ``steps`` / ``steps_max`` are the steps of our earliest
+and latest final evaluations in the population; below 20M the difference mostly measures the
+shorter budget, and the table's caption says so.
 """
 
 from __future__ import annotations
@@ -48,6 +48,7 @@ class Comparison:
     std: float | None
     n: int
     steps: int
+    steps_max: int
     paper_mean: float
     paper_std: float | None
     paper_n: int | None
@@ -126,7 +127,7 @@ def compare_with_paper(analysis: Analysis, paper_cells: Iterable[Any] | None = N
         p = (welch_p_from_stats(pop.final.mean, pop.final.std, pop.final.n, paper_mean, paper_std, paper_n)
              if pop.final.std is not None and paper_std is not None and paper_n else None)
         out.append(Comparison(key.experiment, key.variant, key.ek, key.teacher, str(_get(cell, "table")),
-                              pop.final.mean, pop.final.std, pop.final.n, min(pop.final_steps), paper_mean,
+                              pop.final.mean, pop.final.std, pop.final.n, min(pop.final_steps), max(pop.final_steps), paper_mean,
                               paper_std, paper_n,
                               pop.final.mean - paper_mean, within_spread(pop.final.mean, pop.final.std, paper_mean,
                                                                          paper_std), p, pop.unfinished))
@@ -144,6 +145,10 @@ def _steps(n: int) -> str:
     return str(n)
 
 
+def _step_range(first: int, last: int) -> str:
+    return _steps(first) if first == last else f"{_steps(first)}–{_steps(last)}"
+
+
 def comparison_table(comparisons: Sequence[Comparison]) -> Table:
     columns = ["Experiment", "Variant", "EK", "Ours", "n", "Steps", "Paper", "Δ (ours − paper)", "Within spread", "Welch p"]
     rows, cells = [], []
@@ -154,7 +159,7 @@ def comparison_table(comparisons: Sequence[Comparison]) -> Table:
         cells.append([Cell(experiment_label(c.experiment)), Cell("all" if c.variant == POOLED else c.variant),
                       Cell(ek_label(c.ek)), Cell(format_mean_std(c.mean, c.std) + ("†" if c.unfinished_runs else ""),
                                                  c.mean, c.std, c.n),
-                      Cell(str(c.n)), Cell(_steps(c.steps), c.steps),
+                      Cell(str(c.n)), Cell(_step_range(c.steps, c.steps_max), c.steps),
                       Cell(f"{paper} ({table})", c.paper_mean, c.paper_std),
                       Cell(f"{c.difference:+.1f}", c.difference), Cell("yes" if c.within_spread else "no"),
                       Cell("n/a" if c.welch_p is None else f"{c.welch_p:.3f}", p=c.welch_p)])
@@ -162,9 +167,9 @@ def comparison_table(comparisons: Sequence[Comparison]) -> Table:
                "Paper: the published mean ± std (20M steps; 32 seeds per cell in Tables 3-6, 16 per body in "
                "Table 7). Within spread: |ours − paper| ≤ max(our std, paper std). Welch p: Welch's t-test from "
                "both means, stds and seed counts (n/a under 2 seeds of ours).")
-    short = sorted({c.steps for c in comparisons if c.steps < PAPER_STEPS})
+    short = sorted({(c.steps, c.steps_max) for c in comparisons if c.steps < PAPER_STEPS})
     if short:
-        caption += (f" Our runs stop at {', '.join(_steps(s) for s in short)} steps, the paper's at 20M: "
+        caption += (f" Our runs stop at {', '.join(_step_range(*s) for s in short)} steps, the paper's at 20M: "
                     "there the difference mostly measures the shorter budget, not a failure to reproduce.")
     return Table("compare-paper", "Comparison with the paper", columns, rows, cells, caption=caption,
                  meta={"kind": "compare", "comparisons": [c.as_dict() for c in comparisons]})

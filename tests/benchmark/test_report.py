@@ -267,8 +267,10 @@ def test_compare_paper_difference_and_spread(report):
     md = result.markdown.read_text()
     assert "47.1 ± 13.9 (Table 3)" in md and "-2.1" in md and "+18.6" in md
     assert "| ADR | Stump Tracks | sac-classic_bipedal | High EK | 62.0 ± 2.0 | 3 | 3k | 43.4 ± 7.2 (Table 3) | +18.6 | no |" in md
-    assert adr["steps"] == 3000 and alp["steps"] == 2000  # one of its runs stopped after its 2k evaluation
-    assert re.search(r"Our runs stop at [0-9k, ]*3k steps, the paper's at 20M", md)
+    assert (adr["steps"], adr["steps_max"]) == (3000, 3000)
+    assert (alp["steps"], alp["steps_max"]) == (2000, 3000)  # one of its runs stopped after its 2k evaluation
+    assert "| ALP-GMM | Stump Tracks | sac-classic_bipedal | Low EK | 45.0 ± " in md and " | 2k–3k | 47.1 ± 13.9" in md
+    assert "Our runs stop at 2k–3k, 3k steps, the paper's at 20M" in md
     assert within_spread(10.0, None, 12.0, 2.0) and not within_spread(10.0, None, 12.5, 2.0)
 
 
