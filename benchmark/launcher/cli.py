@@ -19,6 +19,8 @@ import json
 import sys
 from typing import Any
 
+from ..units import short_count
+
 PROG = "tma bench"
 
 
@@ -150,13 +152,6 @@ def cmd_worker(args: argparse.Namespace) -> int:
     return exit_code(outcome)
 
 
-def _count(n: int) -> str:
-    for scale, suffix in ((1e9, "G"), (1e6, "M"), (1e3, "k")):
-        if n >= scale:
-            return f"{n / scale:.3g}{suffix}"
-    return str(n)
-
-
 def cmd_list(args: argparse.Namespace) -> int:
     from benchmark.catalogue import CatalogueError, load_catalogue
 
@@ -165,7 +160,7 @@ def cmd_list(args: argparse.Namespace) -> int:
         try:
             specs = plan([name], args.profile)
             steps = sum(spec["steps"] for spec in specs)
-            runs = f"{len(specs)} runs, {_count(steps)} env steps at the {args.profile} profile"
+            runs = f"{len(specs)} runs, {short_count(steps)} env steps at the {args.profile} profile"
         except CatalogueError as e:
             runs = str(e)
         print(f"{name:20s} {getattr(experiment, 'title', '')}: {runs}")

@@ -16,6 +16,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
+from ..units import short_count
 from .claims import is_claimed
 from .rundir import BenchRunDir
 
@@ -98,26 +99,19 @@ def read_all(run_dir: BenchRunDir, specs: Sequence[dict[str, Any]] | None = None
     return [read_progress(run_dir, spec) for spec in specs]
 
 
-def _count(n: int) -> str:
-    for scale, suffix in ((1e6, "M"), (1e3, "k")):
-        if n >= scale:
-            return f"{n / scale:.3g}{suffix}"
-    return str(n)
-
-
 def _duration(seconds: float) -> str:
     minutes = int(round(seconds / 60))
     return f"{minutes // 60} h {minutes % 60:02d} min" if minutes >= 60 else f"{minutes} min"
 
 
 def describe(p: RunProgress) -> str:
-    line = f"{p.run_id}: {p.state}, {_count(p.steps)}/{_count(p.budget)} steps ({100 * p.fraction:.0f}%)"
+    line = f"{p.run_id}: {p.state}, {short_count(p.steps)}/{short_count(p.budget)} steps ({100 * p.fraction:.0f}%)"
     if p.state == "running" and p.steps_per_s:
         line += f", {p.steps_per_s:.0f} steps/s"
         if p.seconds_left is not None:
             line += f", about {_duration(p.seconds_left)} left"
     if p.eval_step is not None and p.percent_mastered is not None:
-        line += f"; {p.percent_mastered:.1f}% mastered at {_count(p.eval_step)}"
+        line += f"; {p.percent_mastered:.1f}% mastered at {short_count(p.eval_step)}"
     return line
 
 
@@ -126,7 +120,7 @@ def totals(progress: Sequence[RunProgress]) -> str:
     steps, budget = sum(p.steps for p in progress), sum(p.budget for p in progress)
     share = 100 * steps / budget if budget else 100.0
     return (f"{len(progress)} runs: " + ", ".join(f"{n} {state}" for state, n in states.items())
-            + f"; {_count(steps)} of {_count(budget)} steps ({share:.0f}%)")
+            + f"; {short_count(steps)} of {short_count(budget)} steps ({share:.0f}%)")
 
 
 class ProgressPrinter:

@@ -26,6 +26,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, Iterable, Sequence
 
+from ..units import short_count
 from .analysis import Analysis, Population
 from .labels import (canonical_ek, canonical_experiment, canonical_teacher, ek_label, experiment_label, ordered_eks,
                      ordered_experiments, ordered_teachers, squash, teacher_label)
@@ -138,15 +139,8 @@ def compare_with_paper(analysis: Analysis, paper_cells: Iterable[Any] | None = N
     return out
 
 
-def _steps(n: int) -> str:
-    for scale, suffix in ((1e6, "M"), (1e3, "k")):
-        if n >= scale:
-            return f"{n / scale:g}{suffix}"
-    return str(n)
-
-
 def _step_range(first: int, last: int) -> str:
-    return _steps(first) if first == last else f"{_steps(first)}–{_steps(last)}"
+    return short_count(first) if first == last else f"{short_count(first)}–{short_count(last)}"
 
 
 def comparison_table(comparisons: Sequence[Comparison]) -> Table:
