@@ -24,7 +24,7 @@ def test_teacher_list_shows_every_teacher_with_hyperparameters_and_levels():
     rows = json.loads(tma("teacher", "list", "--json").stdout)
     adr = next(r for r in rows if r["name"] == "adr")
     assert {h["name"]: h["default"] for h in adr["hyperparameters"]} == {
-        "t_L": 0.0, "t_H": 180.0, "p_b": 0.7, "m": 10, "delta": 0.1}
+        "t_L": 0.0, "t_H": 180.0, "p_b": 0.7, "m": 10, "delta": 0.1, "original_bounds": True}
 
 
 def test_serve_rejects_bad_arguments_with_one_line_and_nonzero_exit(tmp_path):

@@ -37,7 +37,8 @@ def test_starts_on_a_seeded_random_point_at_low_expert_knowledge():
 
 
 def test_an_upper_bound_expands_after_m_boundary_returns_at_or_above_t_high():
-    adr = make("high", m=10, delta=0.1, p_b=1.0)
+    # the exact reading: only the pinned (dimension, side) is credited (test_adr_bounds.py has the default's)
+    adr = make("high", m=10, delta=0.1, p_b=1.0, original_bounds=False)
     moves = []
     while adr.upper[0] == 0.0:
         task = adr.sample_task()
@@ -50,8 +51,9 @@ def test_an_upper_bound_expands_after_m_boundary_returns_at_or_above_t_high():
     assert adr.lower[0] == 0.0  # the lower bound already sits on the space limit
 
 
-def test_a_bound_shrinks_on_low_returns_but_never_past_the_opposite_bound():
-    adr = make("high", m=2, delta=0.5, p_b=1.0)
+@pytest.mark.parametrize("original", [True, False])
+def test_a_bound_shrinks_on_low_returns_but_never_past_the_opposite_bound(original):
+    adr = make("high", m=2, delta=0.5, p_b=1.0, original_bounds=original)
     adr.upper[0] = 1.0  # as if it had grown
     for _ in range(200):
         task = adr.sample_task()
@@ -63,8 +65,9 @@ def test_a_bound_shrinks_on_low_returns_but_never_past_the_opposite_bound():
     assert adr.lower[1] == pytest.approx(6.0) and adr.upper[1] == pytest.approx(6.0)
 
 
-def test_returns_between_the_thresholds_leave_bounds_unchanged():
-    adr = make("high", m=3, p_b=1.0)
+@pytest.mark.parametrize("original", [True, False])
+def test_returns_between_the_thresholds_leave_bounds_unchanged(original):
+    adr = make("high", m=3, p_b=1.0, original_bounds=original)
     for _ in range(100):
         task = adr.sample_task()
         adr.episodic_update(task, 90.0, False)
@@ -73,7 +76,8 @@ def test_returns_between_the_thresholds_leave_bounds_unchanged():
 
 
 def test_without_boundary_sampling_nothing_is_buffered():
-    adr = make("high", p_b=0.0)
+    # the exact reading; by default a single point is at both bounds, pinned or not (test_adr_bounds.py)
+    adr = make("high", p_b=0.0, original_bounds=False)
     for _ in range(50):
         task = adr.sample_task()
         adr.episodic_update(task, 300.0, True)
@@ -86,25 +90,27 @@ def test_reward_scaling_scales_the_thresholds_too():
     assert adr.t_low == pytest.approx(150 / 500)
 
 
-def test_expansion_is_clipped_to_the_space():
+@pytest.mark.parametrize("original", [True, False])
+def test_expansion_is_clipped_to_the_space(original):
     space = TaskSpace(("x",), (0.0,), (1.0,), easy=(0.95,))
-    adr = ADR(space, ExpertKnowledge.build(space, "high", np.random.default_rng(0)), 0, m=1, delta=0.2, p_b=1.0)
+    adr = ADR(space, ExpertKnowledge.build(space, "high", np.random.default_rng(0)), 0, m=1, delta=0.2, p_b=1.0,
+              original_bounds=original)
     for _ in range(50):
         task = adr.sample_task()
         adr.episodic_update(task, 300.0, True)
     assert adr.upper[0] == 1.0 and adr.lower[0] == 0.0
     # both bounds at the limits: no more pinning
-    for _ in range(20):
-        adr.sample_task()
-    assert not adr.pinned
+    tasks = [adr.sample_task()[0] for _ in range(20)]
+    assert not adr.pinned and all(0.0 < t < 1.0 for t in tasks)
 
 
-def test_state_round_trip_continues_bit_for_bit():
-    a = make("low", seed=5, m=3)
+@pytest.mark.parametrize("original", [True, False])
+def test_state_round_trip_continues_bit_for_bit(original):
+    a = make("low", seed=5, m=3, original_bounds=original)
     for i in range(300):
         task = a.sample_task()
         a.episodic_update(task, 250.0 if task[0] < 1 else 0.0, True)
-    b = make("low", seed=5, m=3)
+    b = make("low", seed=5, m=3, original_bounds=original)
     b.load_state_dict(unpack_state(pack_state(a.state_dict())))
     for _ in range(200):
         ta, tb = a.sample_task(), b.sample_task()
@@ -112,6 +118,7 @@ def test_state_round_trip_continues_bit_for_bit():
         a.episodic_update(ta, float(ta[1] * 40), True)
         b.episodic_update(tb, float(tb[1] * 40), True)
     assert np.array_equal(a.lower, b.lower) and np.array_equal(a.upper, b.upper)
+    assert pack_state(a.state_dict()) == pack_state(b.state_dict())
 
 
 def test_non_exploratory_samples_stay_in_bounds_and_do_not_touch_state():
@@ -125,7 +132,8 @@ def test_non_exploratory_samples_stay_in_bounds_and_do_not_touch_state():
 
 
 @pytest.mark.parametrize("hp, fragment", [({"p_b": 1.5}, "range"), ({"m": 0}, "range"), ({"m": 2.5}, "integer"),
-                                          ({"t_L": 200.0}, "must not exceed"), ({"speed": 1}, "unknown")])
+                                          ({"t_L": 200.0}, "must not exceed"), ({"speed": 1}, "unknown"),
+                                          ({"original_bounds": 1}, "bool")])
 def test_bad_hyperparameters_are_errors(hp, fragment):
     with pytest.raises(HyperparameterError, match=fragment):
         make(**hp)
