@@ -163,12 +163,40 @@ def _stump_tracks(name: str, height: tuple[float, float]) -> TaskSpace:
     )
 
 
+PARKOUR_REWARD_RANGE = (-150.0, 360.0)
+PARKOUR_CPPN_BOXES = {
+    "easy": ((-0.25, -0.05), (0.8, 1.0), (0.0, 0.2)),
+    "medium": ((-0.35, 0.05), (0.6, 1.0), (-0.1, 0.3)),
+    "hard": ((-1.0, 1.0), (-1.0, 1.0), (-1.0, 1.0)),
+}
+
+
+def _parkour(name: str, box: str) -> TaskSpace:
+    """Parkour's six teacher-facing dimensions with one of the paper's CPPN input boxes.
+
+    The original has no easy point (no high expert knowledge) for Parkour, so neither has this.
+    """
+    cppn = PARKOUR_CPPN_BOXES[box]
+    return TaskSpace(
+        names=("cppn_input_0", "cppn_input_1", "cppn_input_2", "creepers_height", "creepers_spacing",
+               "water_level"),
+        low=(cppn[0][0], cppn[1][0], cppn[2][0], 0.0, 0.0, 0.0),
+        high=(cppn[0][1], cppn[1][1], cppn[2][1], 4.0, 5.0, 1.0),
+        reward_range=PARKOUR_REWARD_RANGE,
+        name=name,
+    )
+
+
 BUILTIN_SPACES: dict[str, TaskSpace] = {
     "stump_tracks": _stump_tracks("stump_tracks", (0.0, 3.0)),
     "stump_tracks_mostly_unfeasible": _stump_tracks("stump_tracks_mostly_unfeasible", (0.0, 9.0)),
     "stump_tracks_mostly_trivial": _stump_tracks("stump_tracks_mostly_trivial", (-3.0, 3.0)),
+    "parkour": _parkour("parkour", "medium"),
+    "parkour_easy": _parkour("parkour_easy", "easy"),
+    "parkour_hard": _parkour("parkour_hard", "hard"),
 }
-"""Stump Tracks and the bounds of its challenge variants (REFERENCE.md, 'Environments')."""
+"""Stump Tracks and the bounds of its challenge variants (REFERENCE.md, 'Environments'); Parkour
+with the benchmark's (medium) CPPN input box, and with the easy and hard boxes (PARKOUR.md §2)."""
 
 
 def resolve_space(space: str | Mapping[str, Any] | TaskSpace) -> TaskSpace:

@@ -327,7 +327,7 @@ def test_grid_search_points(paper_runs):
         assert {k: defaults[k] for k in best} == dict(best), teacher
     adr = [r for r in paper_runs["grid_search"] if r.teacher == "adr" and r.seed == 0]
     assert len(adr) == 72 and {r.ek for r in adr} == {"high"}
-    assert adr[0].teacher_hp == {"t_L": 0, "t_H": 180, "p_b": 0.3, "m": 10, "delta": 0.05}
+    assert adr[0].teacher_hp == {"t_L": 0, "t_H": 180, "p_b": 0.3, "m": 10, "delta": 0.05, "original_bounds": True}
     assert adr[0].variant == "sac-classic_bipedal.hp000" and adr[-1].variant == "sac-classic_bipedal.hp071"
     assert adr[1].teacher_hp["delta"] == 0.1 and adr[-1].teacher_hp["t_L"] == 50
     assert {(r.teacher_hp["t_L"], r.teacher_hp["t_H"], r.teacher_hp["p_b"], r.teacher_hp["m"], r.teacher_hp["delta"])

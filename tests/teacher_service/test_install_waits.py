@@ -48,9 +48,19 @@ def test_install_waits_time_the_wait_and_count_the_slow_ones():
     assert SLOW_INSTALL_MS == 2.0
 
 
+def _one_torch_thread() -> None:
+    # torch's thread count is per OS thread (OpenMP): a pool thread would otherwise use every core
+    # and sum in another order than the test's own thread, which runs on one.
+    try:
+        import torch
+    except ImportError:
+        return
+    torch.set_num_threads(1)
+
+
 def _slow_run(teacher, run):
     """``run(teacher)`` with every deferred result coming back DELAY_S late; the tasks it sampled."""
-    with ThreadPoolExecutor(1) as pool:
+    with ThreadPoolExecutor(1, initializer=_one_torch_thread) as pool:
         teacher.fit_executor = SlowExecutor(pool, DELAY_S)
         tasks = run(teacher)
     return np.array(tasks)  # the pool has finished any result still pending

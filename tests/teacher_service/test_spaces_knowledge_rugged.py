@@ -15,9 +15,21 @@ def test_builtin_stump_tracks_spaces_have_the_benchmark_bounds():
     assert BUILTIN_SPACES["stump_tracks"].low == (0.0, 0.0) and BUILTIN_SPACES["stump_tracks"].high == (3.0, 6.0)
     assert BUILTIN_SPACES["stump_tracks_mostly_unfeasible"].high == (9.0, 6.0)
     assert BUILTIN_SPACES["stump_tracks_mostly_trivial"].low == (-3.0, 0.0)
-    for space in BUILTIN_SPACES.values():
-        assert space.names == ("stump_height", "obstacle_spacing")
-        assert space.easy == (0.0, 6.0) and space.reward_range == (-150.0, 350.0)
+    for name, space in BUILTIN_SPACES.items():
+        if name.startswith("stump_tracks"):
+            assert space.names == ("stump_height", "obstacle_spacing")
+            assert space.easy == (0.0, 6.0) and space.reward_range == (-150.0, 350.0)
+
+
+def test_builtin_parkour_spaces_have_the_paper_boxes_and_no_easy_point():
+    medium, easy, hard = (BUILTIN_SPACES[n] for n in ("parkour", "parkour_easy", "parkour_hard"))
+    assert medium.names == ("cppn_input_0", "cppn_input_1", "cppn_input_2", "creepers_height", "creepers_spacing",
+                            "water_level")
+    assert medium.low == (-0.35, 0.6, -0.1, 0.0, 0.0, 0.0) and medium.high == (0.05, 1.0, 0.3, 4.0, 5.0, 1.0)
+    assert easy.low[:3] == (-0.25, 0.8, 0.0) and easy.high[:3] == (-0.05, 1.0, 0.2)
+    assert hard.low[:3] == (-1.0,) * 3 and hard.high[:3] == (1.0,) * 3
+    for space in (medium, easy, hard):
+        assert space.easy is None and space.reward_range == (-150.0, 360.0) and space.names == medium.names
 
 
 def test_user_defined_spaces_round_trip_and_are_validated():
