@@ -348,7 +348,8 @@ def test_create_kwargs_fit_the_client_and_local_teacher():
     r = get_experiment("rugged_difficulty").runs("quick", teachers=["adr"], levels=["high"], seeds=[1])[0]
     kwargs = r.create_kwargs()
     assert kwargs == {"teacher": "adr", "space": "stump_tracks", "expert_knowledge": "high",
-                      "hyperparameters": {"t_L": 0.0, "t_H": 180.0, "p_b": 0.7, "m": 10, "delta": 0.1},
+                      "hyperparameters": {"t_L": 0.0, "t_H": 180.0, "p_b": 0.7, "m": 10, "delta": 0.1,
+                                          "original_bounds": True},
                       "seed": 1, "scale_reward": False, "rugged_seed": 200_001}
     inspect.signature(TeacherClient.create).bind(None, **kwargs)
     inspect.signature(LocalTeacher).bind(**kwargs)
