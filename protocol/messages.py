@@ -23,6 +23,7 @@ MAX_SEQ = 2**63 - 1
 MAX_HYPERPARAMETERS = 64
 MAX_MESSAGE_CHARS = 4096
 MAX_OBS = 1024  # values in one observation of a step record or value request
+MONITOR_REPORTS = 256  # episode reports one monitor message carries at most
 CONTROL_OPS = ("create", "describe", "stats", "delete", "snapshot")
 
 Checker = Callable[[Any, str], Any]
@@ -452,6 +453,70 @@ class ValueReply:
     def decode(cls, data: bytes) -> "ValueReply":
         f = _fields(unpack(data), "value_reply", {"values": _list(_float, 1, MAX_BATCH)})
         return cls(f["values"])
+
+
+@dataclass(frozen=True)
+class MonitorReport:
+    """One applied episode report as a monitor message carries it: ``episode`` is the curriculum's
+    episode count once it was applied (1 for the first), ``params`` the task's env parameters."""
+
+    episode: int
+    params: list[float]
+    episodic_return: float
+    success: bool
+
+    def to_wire(self) -> dict[str, Any]:
+        return {"episode": self.episode, "params": self.params, "return": self.episodic_return,
+                "success": self.success}
+
+
+def _monitor_report(value: Any, path: str) -> MonitorReport:
+    f = _fields(_map(value, path), path, {"episode": _int(), "params": _list(_float, 1, MAX_DIMS),
+                                          "return": _float, "success": _bool})
+    return MonitorReport(f["episode"], f["params"], f["return"], f["success"])
+
+
+@dataclass(frozen=True)
+class MonitorMessage:
+    """What a daemon publishes on ``<root>/v1/teacher/<cur>/monitor`` every monitor interval.
+
+    ``stats`` is the curriculum's ``stats`` (as the control op returns it), ``teacher`` its teacher's
+    ``describe()`` and ``samples`` non-exploratory tasks (env parameters) drawn without touching the
+    teacher's state.  Added later, compatibly (None or empty from a daemon that predates them):
+    ``daemon`` (the publishing daemon's id), ``interval`` (seconds between messages), ``reports``
+    (the episodes applied since the previous message, the latest :data:`MONITOR_REPORTS` of them) and
+    ``clients_active`` (clients that sampled or reported in the last ``max(10, 2 x interval)`` s).
+    Being a publication read by tools of other versions, decoding ignores fields it does not know.
+    """
+
+    curriculum: str
+    time: float
+    stats: dict[str, Any]
+    teacher: dict[str, Any]
+    samples: list[list[float]]
+    daemon: str | None = None
+    interval: float | None = None
+    reports: list[MonitorReport] = field(default_factory=list)
+    clients_active: int | None = None
+
+    def encode(self) -> bytes:
+        return pack({"v": PROTOCOL_VERSION, "curriculum": self.curriculum, "time": self.time, "stats": self.stats,
+                     "teacher": self.teacher, "samples": self.samples, "daemon": self.daemon,
+                     "interval": self.interval, "reports": [r.to_wire() for r in self.reports],
+                     "clients_active": self.clients_active})
+
+    @classmethod
+    def decode(cls, data: bytes) -> "MonitorMessage":
+        obj = unpack(data)
+        known = {"curriculum", "time", "stats", "teacher", "samples", "daemon", "interval", "reports",
+                 "clients_active"}
+        f = _fields({k: v for k, v in obj.items() if k in known}, "monitor",
+                    {"curriculum": _name, "time": _float, "stats": _map, "teacher": _map,
+                     "samples": _list(_list(_float, 1, MAX_DIMS))},
+                    {"daemon": _name, "interval": _float, "reports": _list(_monitor_report),
+                     "clients_active": _int(0, MAX_SEQ)})
+        return cls(f["curriculum"], f["time"], f["stats"], f["teacher"], f["samples"], f["daemon"], f["interval"],
+                   f["reports"] or [], f["clients_active"])
 
 
 @dataclass(frozen=True)

@@ -26,7 +26,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from protocol.messages import CreateSpec, EpisodeReport
+from protocol.messages import MONITOR_REPORTS, CreateSpec, EpisodeReport, MonitorReport
 
 from .knowledge import ExpertKnowledge, KnowledgeLevel
 from .rugged import RuggedTransform
@@ -98,6 +98,9 @@ class Curriculum:
         self.step_records = 0
         self.successes = 0
         self.recent_returns: deque[float] = deque(maxlen=RECENT_WINDOW)
+        # The latest applied reports, for the monitor stream. A window for dashboards, not part of the
+        # state (snapshots and digests leave it out): a restored curriculum starts it afresh.
+        self.recent_reports: deque[tuple[int, list[float], float, bool]] = deque(maxlen=MONITOR_REPORTS)
 
     # ------------------------------------------------------------------------------ requests
 
@@ -163,7 +166,7 @@ class Curriculum:
         threshold = self.knowledge.success_threshold
         needs_steps = self.teacher.needs_steps
         for r in reports:
-            teacher_task, _ = self.pending.pop(r["task_id"])
+            teacher_task, params = self.pending.pop(r["task_id"])
             raw = float(r["return"])
             success = r["success"] if r["success"] is not None else raw > threshold
             if needs_steps:
@@ -173,6 +176,7 @@ class Curriculum:
             self.successes += int(success)
             self.steps += r["length"] or 0
             self.recent_returns.append(raw)
+            self.recent_reports.append((self.episodes, params, raw, bool(success)))
         self.clients.setdefault(client, _ClientRecord()).mark_applied(seq)
 
     # ------------------------------------------------------------------------------ views
@@ -187,6 +191,10 @@ class Curriculum:
         if self.rugged is not None:
             tasks = np.array([self.rugged(t) for t in tasks]).reshape(tasks.shape)
         return {"update": int(request["update"]), "tasks": tasks, "obs": list(request["obs"])}
+
+    def reports_since(self, episode: int) -> list[MonitorReport]:
+        """The recent reports applied after the first ``episode`` episodes (at most MONITOR_REPORTS)."""
+        return [MonitorReport(*r) for r in self.recent_reports if r[0] > episode]
 
     def non_exploratory_samples(self, n: int) -> list[list[float]]:
         """Monitoring samples (env parameters) drawn without touching the teacher's state.
@@ -261,6 +269,7 @@ class Curriculum:
         (self.events_applied, self.episodes, self.samples, self.steps, self.step_records,
          self.successes) = (int(v) for v in state["counters"])
         self.recent_returns = deque((float(v) for v in state["recent_returns"]), maxlen=RECENT_WINDOW)
+        self.recent_reports.clear()
 
     def digest(self) -> str:
         """A hash of the complete state: equal digests mean the same future."""

@@ -36,9 +36,9 @@ import zenoh
 from protocol.errors import (BadRequest, CurriculumExists, ErrorCode, InternalError, InvalidConfig, TeacherError,
                              UnknownCurriculum, UnknownTask, UnknownTeacher)
 from protocol.keys import Keys, check_name
-from protocol.messages import (MAX_BATCH, ControlRequest, CreateSpec, ErrorReply, ReportReply, ReportRequest,
-                               SampleReply, SampleRequest, StepBatch, ValueReply, ValueRequest, WireTask,
-                               decode_info_request, encode_reply)
+from protocol.messages import (MAX_BATCH, ControlRequest, CreateSpec, ErrorReply, MonitorMessage, ReportReply,
+                               ReportRequest, SampleReply, SampleRequest, StepBatch, ValueReply, ValueRequest,
+                               WireTask, decode_info_request, encode_reply)
 from protocol.session import SessionOptions, open_session
 
 from .curriculum import Curriculum, CurriculumConfigError, UnknownTaskError
@@ -50,6 +50,7 @@ from .teachers.torch_utils import torch_available
 MAX_VALUE_CLIENTS = 4  # students asked in turn for one value request
 VALUE_FLOATS_PER_QUERY = 200_000  # keeps a value query well under the payload limit
 FIT_WORKER_NICENESS = 5
+CLIENT_ACTIVE_S = 10.0  # a client counts as active in monitor messages this long after its last request
 
 log = logging.getLogger("tma.teacher.daemon")
 
@@ -62,6 +63,8 @@ class _Hosted:
         self.store = store
         self.events_since_snapshot = 0
         self.faulted: str | None = None
+        self.monitored_episodes = 0  # episodes already covered by a monitor message's reports
+        self.clients_seen: dict[str, float] = {}  # client id -> monotonic time of its last request
 
     def record(self, event: dict[str, Any]) -> Any:
         if self.store is not None:
@@ -270,6 +273,7 @@ class TeacherDaemon:
         request = SampleRequest.decode(payload)
         with self._lock:
             hosted = self._hosted(key)
+            hosted.clients_seen[request.client] = time.monotonic()
             tasks, event = hosted.curriculum.sample_event(request.client, request.seq, request.n)
             if event is not None:
                 tasks = hosted.record(event)
@@ -282,6 +286,7 @@ class TeacherDaemon:
         request = ReportRequest.decode(payload)
         with self._lock:
             hosted = self._hosted(key)
+            hosted.clients_seen[request.client] = time.monotonic()
             if query is not None and self._held is not None:
                 result = hosted.curriculum.teacher.blocking_result(len(request.reports))
                 if result is not None:
@@ -504,16 +509,21 @@ class TeacherDaemon:
         session = self._session
         if session is None:
             return
+        active_after = time.monotonic() - max(CLIENT_ACTIVE_S, 2 * self.monitor_interval_s)
         with self._lock:
             messages = []
             for name, hosted in self.curricula.items():
                 if hosted.faulted is not None:
                     continue
                 c = hosted.curriculum
-                messages.append((name, encode_reply({
-                    "curriculum": name, "time": time.time(), "stats": c.stats(),
-                    "teacher": c.teacher.describe(), "samples": c.non_exploratory_samples(self.monitor_samples),
-                })))
+                hosted.clients_seen = {k: t for k, t in hosted.clients_seen.items() if t >= active_after}
+                reports = c.reports_since(hosted.monitored_episodes)
+                hosted.monitored_episodes = c.episodes
+                messages.append((name, MonitorMessage(
+                    curriculum=name, time=time.time(), stats=c.stats(), teacher=c.teacher.describe(),
+                    samples=c.non_exploratory_samples(self.monitor_samples), daemon=self.daemon_id,
+                    interval=self.monitor_interval_s, reports=reports, clients_active=len(hosted.clients_seen),
+                ).encode()))
         for name, payload in messages:
             publisher = self._publishers.get(name)
             if publisher is None:

@@ -1,4 +1,5 @@
-"""The daemon and the client work without the optional extras (torch, pymunk, gymnasium, matplotlib)."""
+"""The daemon and the client work without the optional extras (torch, pymunk, gymnasium, matplotlib, and
+the dashboard's web stack)."""
 
 from __future__ import annotations
 
@@ -10,7 +11,8 @@ BLOCK_EXTRAS = textwrap.dedent("""
     import sys
 
     class _NotInstalled:
-        blocked = {"torch", "pymunk", "gymnasium", "matplotlib", "stable_baselines3"}
+        blocked = {"torch", "pymunk", "gymnasium", "matplotlib", "stable_baselines3",
+                   "starlette", "uvicorn", "plotly", "playwright"}
 
         def find_spec(self, name, path=None, target=None):
             if name.split(".")[0] in self.blocked:

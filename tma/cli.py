@@ -21,6 +21,8 @@ def build_parser() -> argparse.ArgumentParser:
     router.add_parser(sub)
     from benchmark import cli as bench_cli
     bench_cli.add_parser(sub)
+    from dashboard import cli as dashboard_cli
+    dashboard_cli.add_parser(sub)
     return parser
 
 

@@ -49,6 +49,7 @@ GENERATOR_HIDDEN = (256, 256)
 DISCRIMINATOR_HIDDEN = (128, 128)
 RMSPROP_ALPHA = 0.9
 DEFAULT_TRAIN_LAG = 50
+DESCRIBED_GOALS = 256  # the latest buffered goals that describe() lists (for dashboards)
 
 
 def goid_labels(success_rates: np.ndarray, r_min: float, r_max: float) -> np.ndarray:
@@ -320,6 +321,7 @@ class GoalGAN(OffPathStepTeacher, Teacher):
     def describe(self) -> dict[str, Any]:
         return {
             "buffer_size": int(len(self.buffer)),
+            "goals": self.buffer[-DESCRIBED_GOALS:].tolist(),
             "pretrained": self.pretrained,
             "trainings": self.trainings,
             "skipped_trainings": self.skipped_trainings,

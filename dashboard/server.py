@@ -1,0 +1,114 @@
+"""The dashboard's web app (Starlette, an ASGI toolkit): the page and its data, nothing else.
+
+Routes:
+
+* ``/``: the page (``static/index.html``), ``/static/...``: its script and style sheet;
+* ``/vendor/plotly.min.js``: the charting library, served from the ``plotly`` package's own copy
+  (no CDN: the page works offline);
+* ``/api/state``: the store's snapshot as JSON (every curriculum, its header, status and frames);
+* ``/api/stream``: server-sent events: one ``snapshot`` event, then one event per change
+  (:mod:`dashboard.store` lists them) and a comment every 15 s to keep the connection open.  A page
+  that falls too far behind is disconnected; its EventSource reconnects and gets a fresh snapshot;
+* ``/api/health``: ``{"ok": true}``.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import threading
+from importlib.resources import files
+from pathlib import Path
+from typing import Any, AsyncIterator
+
+from starlette.applications import Starlette
+from starlette.requests import Request
+from starlette.responses import FileResponse, JSONResponse, Response, StreamingResponse
+from starlette.routing import Mount, Route
+from starlette.staticfiles import StaticFiles
+
+from .model import json_safe
+from .store import DashboardStore
+
+STATIC_DIR = Path(__file__).with_name("static")
+HEARTBEAT_S = 15.0
+MAX_QUEUED_EVENTS = 2000  # a page this far behind is disconnected (it reconnects with a snapshot)
+
+
+def plotly_js() -> Path:
+    """The plotly.js bundle that the ``plotly`` Python package ships."""
+    return Path(str(files("plotly") / "package_data" / "plotly.min.js"))
+
+
+def _dumps(obj: Any) -> str:
+    """JSON of the store's values (already JSON-safe; anything else is made so)."""
+    try:
+        return json.dumps(obj, separators=(",", ":"), allow_nan=False)
+    except (TypeError, ValueError):
+        return json.dumps(json_safe(obj), separators=(",", ":"), allow_nan=False)
+
+
+def create_app(store: DashboardStore, closing: threading.Event | None = None) -> Starlette:
+    """The app over ``store``; setting ``closing`` ends the open event streams (for a quick shutdown)."""
+    closing = closing or threading.Event()
+
+    async def page(request: Request) -> Response:
+        return FileResponse(STATIC_DIR / "index.html", headers={"Cache-Control": "no-cache"})
+
+    async def vendor_plotly(request: Request) -> Response:
+        return FileResponse(plotly_js(), media_type="text/javascript",
+                            headers={"Cache-Control": "public, max-age=86400"})
+
+    async def state(request: Request) -> Response:
+        return Response(_dumps(store.snapshot()), media_type="application/json")
+
+    async def health(request: Request) -> Response:
+        return JSONResponse({"ok": True, "curricula": len(store.curriculum_names())})
+
+    async def stream(request: Request) -> Response:
+        loop = asyncio.get_running_loop()
+        events: asyncio.Queue[dict[str, Any] | None] = asyncio.Queue()
+
+        def push(event: dict[str, Any] | None) -> None:
+            if events.qsize() > MAX_QUEUED_EVENTS:
+                event = None  # too far behind: end the stream
+            events.put_nowait(event)
+
+        def listener(event: dict[str, Any]) -> None:
+            try:
+                loop.call_soon_threadsafe(push, event)
+            except RuntimeError:  # the loop is closed: the server is shutting down
+                pass
+
+        remove = store.add_listener(listener)  # before the snapshot, so no change falls between
+
+        async def body() -> AsyncIterator[str]:
+            try:
+                yield f"event: snapshot\ndata: {_dumps(store.snapshot())}\n\n"
+                waited = 0.0
+                while not closing.is_set():
+                    try:
+                        event = await asyncio.wait_for(events.get(), timeout=1.0)
+                    except asyncio.TimeoutError:
+                        waited += 1.0
+                        if waited >= HEARTBEAT_S:
+                            waited = 0.0
+                            yield ": keep-alive\n\n"
+                        continue
+                    if event is None:
+                        return
+                    yield f"event: {event['type']}\ndata: {_dumps(event)}\n\n"
+            finally:
+                remove()
+
+        return StreamingResponse(body(), media_type="text/event-stream",
+                                 headers={"Cache-Control": "no-cache", "X-Accel-Buffering": "no"})
+
+    return Starlette(routes=[
+        Route("/", page),
+        Route("/api/state", state),
+        Route("/api/stream", stream),
+        Route("/api/health", health),
+        Route("/vendor/plotly.min.js", vendor_plotly),
+        Mount("/static", StaticFiles(directory=STATIC_DIR), name="static"),
+    ])

@@ -1,0 +1,127 @@
+"""Fixtures of the dashboard tests: a real daemon on loopback, synthetic students, a served dashboard."""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+import urllib.request
+import uuid
+from pathlib import Path
+from types import SimpleNamespace
+from typing import Any, Callable
+
+import pytest
+
+from benchmark.proxy.students import stump_tracks_student
+from protocol import TeacherClient
+from teacher_service.launcher import DaemonProcess, free_tcp_port
+
+WEB_STACK_MISSING = "the dashboard extra is not installed (pip install '.[dashboard]')"
+
+MONITOR_INTERVAL = "0.3"
+
+
+def start_daemon(tmp: Path, namespace: str, port: int | None = None) -> DaemonProcess:
+    """A daemon process publishing monitor messages every 0.3 s, fits inline (no worker process)."""
+    daemon = DaemonProcess(port or free_tcp_port(), tmp / "state", namespace=namespace,
+                           extra_args=["--monitor-interval", MONITOR_INTERVAL, "--fit-workers", "0"],
+                           log_path=tmp / "daemon.log")
+    return daemon.start()
+
+
+@pytest.fixture
+def live_daemon(tmp_path: Path):
+    namespace = f"dash-{uuid.uuid4().hex[:8]}"
+    daemon = start_daemon(tmp_path, namespace)
+    daemon.namespace = namespace
+    try:
+        yield daemon
+    finally:
+        daemon.kill()
+
+
+@pytest.fixture
+def served(live_daemon):
+    """A dashboard on a free loopback port, watching ``live_daemon``'s bus."""
+    pytest.importorskip("starlette", reason=WEB_STACK_MISSING)
+    pytest.importorskip("uvicorn", reason=WEB_STACK_MISSING)
+    from dashboard.service import Dashboard
+
+    with Dashboard(connect=[live_daemon.endpoint], namespace=live_daemon.namespace, port=free_tcp_port()) as d:
+        yield d
+
+
+def client_for(daemon: DaemonProcess, curriculum: str, **kw: Any) -> TeacherClient:
+    return TeacherClient(curriculum, connect=daemon.endpoint, namespace=daemon.namespace, **kw)
+
+
+class Student:
+    """A synthetic student training on a curriculum, on a thread, logging every episode it reports."""
+
+    def __init__(self, daemon: DaemonProcess, curriculum: str, teacher: str, hyperparameters: dict, ek: str = "low",
+                 episodes: int = 1_000_000, pause_s: float = 0.0, seed: int = 0):
+        self.client = client_for(daemon, curriculum)
+        self.spec = (teacher, ek, hyperparameters, seed)
+        self.episodes, self.pause_s = episodes, pause_s
+        self.log: list[tuple[list[float], float, bool]] = []  # (params, return, success) in report order
+        self.stop = threading.Event()
+        self.error: BaseException | None = None
+        self.thread = threading.Thread(target=self._run, daemon=True)
+
+    def start(self) -> "Student":
+        self.client.open()
+        self.client.wait_until_ready(10)
+        teacher, ek, hp, seed = self.spec
+        self.client.create(teacher, "stump_tracks", ek, hyperparameters=hp, seed=seed)
+        self.thread.start()
+        return self
+
+    def _run(self) -> None:
+        student = stump_tracks_student(self.spec[3])
+        try:
+            for _ in range(self.episodes):
+                if self.stop.is_set():
+                    break
+                task = self.client.sample_task()
+                result = student.episode(task.params)
+                self.client.report_episode(task, result.episodic_return, success=result.success, length=result.length)
+                self.log.append((task.params.tolist(), result.episodic_return, result.success))
+                if self.pause_s:
+                    time.sleep(self.pause_s)
+        except BaseException as exc:  # reported by finish()
+            self.error = exc
+
+    def finish(self, timeout: float = 30.0) -> None:
+        self.stop.set()
+        self.thread.join(timeout)
+        self.client.close()
+        if self.error is not None:
+            raise self.error
+
+
+def get_json(url: str) -> Any:
+    with urllib.request.urlopen(url, timeout=10) as response:
+        return json.loads(response.read())
+
+
+def wait_for(predicate: Callable[[], Any], timeout: float = 30.0, what: str = "condition") -> Any:
+    deadline = time.monotonic() + timeout
+    while True:
+        value = predicate()
+        if value:
+            return value
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+        time.sleep(0.1)
+
+
+def curriculum_in(state: dict, name: str) -> dict | None:
+    return next((c for c in state["curricula"] if c["name"] == name), None)
+
+
+@pytest.fixture
+def kit():
+    """The helpers above, for test modules (which cannot import this conftest under importlib mode)."""
+    return SimpleNamespace(Student=Student, client_for=client_for, get_json=get_json, wait_for=wait_for,
+                           curriculum_in=curriculum_in, start_daemon=start_daemon)

@@ -1,0 +1,77 @@
+"""The dashboard in a real browser: headless Chromium (the system's, driven by Playwright) opens the page
+beside a live daemon, sees the curriculum appear and its sample count grow, replays it and sees the
+daemon go.  Skipped, with a one-line reason, where no Chromium or no Playwright is installed.
+
+``TMA_DASHBOARD_SCREENSHOT=docs/dashboard.png`` also writes the screenshot there (the README's), after
+letting the curriculum run for a minute (ALP-GMM's default hyperparameters, low expert knowledge).
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import time
+from pathlib import Path
+
+import pytest
+
+CHROMIUM = os.environ.get("TMA_CHROMIUM", "/usr/bin/chromium")
+if not Path(CHROMIUM).exists():
+    pytest.skip(f"no Chromium at {CHROMIUM} (apt-get install chromium)", allow_module_level=True)
+sync_api = pytest.importorskip("playwright.sync_api", reason="Playwright is not installed (pip install playwright)")
+pytest.importorskip("starlette", reason="the dashboard extra is not installed (pip install '.[dashboard]')")
+
+CARD = 'section[data-curriculum="alp-gmm"]'
+SAMPLES_JS = (f"""parseInt(document.querySelector('{CARD} [data-testid="samples"]')"""
+              """.textContent.replace(/[^0-9]/g, ''))""")
+HAS_GAUSSIANS_JS = f"""() => [...document.querySelectorAll('{CARD} .space-plot .legendtext')]
+                             .some((e) => e.textContent.startsWith('GMM Gaussians'))"""
+ON_NEWEST_FRAME_JS = f"""() => {{
+    const m = document.querySelector('{CARD} .frame-label').textContent.match(/frame (\\d+) \\/ (\\d+)/);
+    return m !== null && m[1] === m[2] && m[1] !== '1'; }}"""
+
+
+def test_the_page_shows_a_live_curriculum_growing(tmp_path, live_daemon, served, kit):
+    target = os.environ.get("TMA_DASHBOARD_SCREENSHOT")
+    student = kit.Student(live_daemon, "alp-gmm", "alp_gmm", {} if target else {"n": 100, "fit_lag": 20},
+                          ek="low" if target else "high", pause_s=0.004).start()
+    errors: list[str] = []
+    try:
+        with sync_api.sync_playwright() as p:
+            browser = p.chromium.launch(executable_path=CHROMIUM, args=["--no-sandbox", "--disable-gpu"])
+            try:
+                page = browser.new_page(viewport={"width": 1400, "height": 700})  # full-page shots grow to fit
+                page.on("pageerror", lambda e: errors.append(str(e)))
+                page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
+                page.goto(served.url)
+                card = page.locator(CARD)
+                # the curriculum appears, and the number of tasks sampled grows as the student reports
+                page.wait_for_function(f"() => {SAMPLES_JS} > 0", timeout=20_000)
+                first = page.evaluate(f"() => {SAMPLES_JS}")
+                page.wait_for_function(f"() => {SAMPLES_JS} > {first}", timeout=20_000)
+                assert card.locator(".teacher-tag").inner_text() == "alp_gmm"
+                assert card.locator(".status").inner_text().startswith("live")
+                # the mixture's Gaussians are drawn once the first one is fitted
+                page.wait_for_function(HAS_GAUSSIANS_JS, timeout=30_000)
+                time.sleep(60.0 if target else 1.0)
+                shot = tmp_path / "dashboard.png"
+                page.screenshot(path=str(shot), full_page=True)
+                assert shot.stat().st_size > 20_000
+                if target:
+                    shutil.copyfile(shot, target)
+                # the timeline: back to the first frame, then live again
+                card.locator(".scrub").evaluate("(e) => { e.value = 0; e.dispatchEvent(new Event('input')); }")
+                sync_api.expect(card.locator(".frame-label")).to_contain_text("frame 1 /", timeout=5_000)
+                assert not card.locator(".live-box").is_checked()
+                card.locator(".live-box").check()
+                page.wait_for_function(ON_NEWEST_FRAME_JS, timeout=10_000)
+                # the daemon goes: the card greys out and says since when
+                student.finish()
+                live_daemon.kill()
+                page.wait_for_selector(f"{CARD}.gone", timeout=15_000)
+                sync_api.expect(card.locator(".status")).to_contain_text("daemon gone since", timeout=5_000)
+            finally:
+                browser.close()
+    finally:
+        student.finish()
+    assert not errors, errors
