@@ -33,7 +33,12 @@ flat-ground episodes improves: seeds 0-31, then 200-239, obstacle_spacing cyclin
 objective is the mean return minus a penalty for finishing after 1300 steps, so that the gait keeps a
 margin to the 2000-step cap).  On 200 held-out seeds (100-179 and 300-419, same tasks) it crossed
 196 times, with returns 313.7 to 315.0 in at most 1595 steps (median about 1540); the 4 failures
-are falls on the way.  ``tests/env_service/test_video_and_gait.py`` checks three seeds.
+are falls on the way.  Since classic_bipedal spawns and touches as the original's Box2D walker
+does (issue 13: the spawn that folds the knees, the hips' reference angles, the 2 cm skin, lagged
+contacts, angular slop) the untuned gait still crosses 189 of those 200 (11 falls), returns 310.9
+to 312.7 in at most 1698 steps (median 1660), and 20 of 20 on seeds 0-19 (the original's Box2D
+walker crosses 6 of 20 with it: the dynamics still differ, see ``python -m benchmark.dynamics``).
+``tests/env_service/test_video_and_gait.py`` checks three seeds.
 
 Stump limit (the calibration heuristic of the benchmark).  Stumps taller than about 3 (mean height in
 TERRAIN_STEP units, i.e. about 1.4 m) are impassable for classic_bipedal: standing on a straight leg

@@ -51,6 +51,7 @@ from env_service.constants import (
     VIEWPORT_W,
 )
 from env_service.tasks import validate_task
+from env_service.stepping import step_space
 from env_service.terrain import add_terrain, generate_stumps
 
 _VX_SCALE = 0.3 * (VIEWPORT_W / SCALE) / FPS
@@ -66,6 +67,9 @@ class StumpTracksEnv(gym.Env):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None")
         self.body_spec = get_body(body)
+        if self.body_spec.kind not in ("walker", "amphibian"):
+            raise ValueError(f"body {body!r} is a {self.body_spec.kind}: Stump Tracks takes walkers and the "
+                             f"amphibian (climbers need Parkour's ceiling, the fish its water: tma/Parkour-v0)")
         self.render_mode = render_mode
         self.max_episode_steps = int(max_episode_steps)
         self._task = validate_task({} if task is None else task)
@@ -181,9 +185,7 @@ class StumpTracksEnv(gym.Env):
 
     def _physics_step(self, action) -> None:
         self.walker.apply_action(action)
-        step = self.space.step
-        for _ in range(SUBSTEPS):
-            step(_SUBSTEP_DT)
+        step_space(self.space, _SUBSTEP_DT, SUBSTEPS)
 
     def _observe(self) -> np.ndarray:
         head = self.walker.head

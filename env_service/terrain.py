@@ -1,7 +1,8 @@
 """Stump Tracks terrain: flat ground, a start pad, then a row of stumps drawn from the task.
 
-Stump i has width TERRAIN_STEP and height max(0.05, N(max(0, mu_s), 0.1)) * TERRAIN_STEP (a
-negative mu_s is clipped to 0 before sampling, as in the original's "mostly trivial" space). The
+Stump i has width TERRAIN_STEP and height max(0.05, N(mu_s, 0.1)) * TERRAIN_STEP, as the original
+draws it: a negative mu_s (the "mostly trivial" space) is not clipped before sampling, so almost
+every stump of such a task sits at the 0.05 floor. The
 first stump's left edge is the end of the start pad; each next stump starts max(0.01, delta_s)
 metres after the previous one's right edge, as long as it ends before the finish line.
 """
@@ -39,7 +40,7 @@ class Stump:
 
 
 def generate_stumps(task: dict[str, float], rng: np.random.Generator) -> list[Stump]:
-    mean = max(0.0, task["stump_height"])
+    mean = task["stump_height"]
     gap = max(MIN_GAP, task["obstacle_spacing"])
     stumps = []
     x = STARTPAD_END_X

@@ -4,6 +4,22 @@
 lowest point on `ground_y` and its root part at horizontal position `x`, every joint at its
 `init_angle` (so the joints are satisfied from the first step). The returned `Walker` applies
 actions to the motors, reads joint states and tracks terrain contacts.
+
+Box2D emulation, for bodies that reproduce the original's (all declared in the spec, see
+spec.py; `classic_bipedal` uses every one):
+
+* `PartSpec.spawn_pose` places parts where the original creates them, joint anchors apart, with
+  the root at `BodySpec.spawn_height` above `ground_y` (or `root_height=`). `settle_spawn` then
+  pulls the joints together with gravity off and clears every velocity, as Box2D's position
+  solver repairs joints without giving the bodies speed; the terrain stops limbs it meets
+  (settle.py).
+* `JointSpec.reference_angle`: limits and observed angle count from that relative angle.
+* `BodySpec.limit_slack` widens each limit on both sides (Box2D's angular slop).
+* `BodySpec.contact_margin` rounds the body's polygons by that radius for collisions (Box2D's
+  polygon skin: bodies rest about 1.5 cm off the ground and touch within 2 cm); masses and
+  inertias stay those of the bare polygons. It costs nothing per step.
+* `BodySpec.contacts_lag_one_step` reports contact flags and `Walker.fallen` as they stood when
+  the step began (`Walker.apply_action`), as Box2D's contact update precedes its solve.
 """
 
 from __future__ import annotations
@@ -21,6 +37,13 @@ from env_service.constants import (
     GROUND_FRICTION,
     JOINT_ERROR_BIAS,
 )
+
+try:  # Chipmunk's own getters and setters, for the per-step calls (pymunk 7.4's cffi handle)
+    if not pymunk.version.startswith("7.4."):
+        raise ImportError(pymunk.version)
+    from pymunk._chipmunk import lib as _cp
+except (ImportError, AttributeError):  # pragma: no cover - other pymunk versions: the public API
+    _cp = None
 
 WALKER_GROUP = 1
 WALKER_FILTER = pymunk.ShapeFilter(group=WALKER_GROUP, categories=CAT_WALKER, mask=CAT_TERRAIN)
@@ -43,6 +66,16 @@ def spawn_poses(spec: BodySpec) -> dict[str, tuple[float, float, float]]:
     return poses
 
 
+def initial_poses(spec: BodySpec) -> dict[str, tuple[float, float, float]]:
+    """Where build_walker creates the parts (root at the origin): spawn_poses, except the parts
+    that declare a `spawn_pose` (the original's placement, joints not satisfied)."""
+    poses = spawn_poses(spec)
+    for part in spec.parts[1:]:
+        if part.spawn_pose is not None:
+            poses[part.name] = tuple(float(v) for v in part.spawn_pose)
+    return poses
+
+
 def _lowest_point(spec: BodySpec, poses) -> float:
     low = math.inf
     for part in spec.parts:
@@ -62,17 +95,36 @@ class Walker:
         self.head = bodies[spec.head]
         self.motors: list[pymunk.SimpleMotor] = motors
         self._motor_bodies = motor_bodies  # (parent body, child body) per motor
+        self._motor_handles = [(pa._body, pb._body) for pa, pb in motor_bodies]  # Chipmunk's
         self._speeds = [j.motor.speed for j in spec.motors]
         self._torques = [j.motor.torque for j in spec.motors]
-        self._offsets = [j.obs_angle_offset for j in spec.motors]
+        self._offsets = [j.obs_angle_offset - j.reference_angle for j in spec.motors]
         part_index = {p.name: i for i, p in enumerate(spec.parts)}
         self._contact_of_motor = [
             None if j.contact_part is None else part_index[j.contact_part] for j in spec.motors
         ]
         self.contacts = [0] * len(spec.parts)  # live terrain-contact count per part
-        self.fallen = False  # a critical part has touched the terrain
+        self.touched = False  # live: a critical part has touched the terrain
+        self._lag = spec.contacts_lag_one_step
+        self._seen_contacts = self.contacts  # what observations report: a snapshot when lagging
+        self._seen_touched = False
+
+    @property
+    def fallen(self) -> bool:
+        """A critical part has touched the terrain (as of the step's start, when lagging)."""
+        return self._seen_touched if self._lag else self.touched
+
+    @fallen.setter
+    def fallen(self, value: bool) -> None:
+        self.touched = self._seen_touched = bool(value)
 
     def apply_action(self, action) -> None:
+        if self._lag:  # a new step begins: report contacts as they stand now
+            self._seen_contacts = self.contacts.copy()
+            self._seen_touched = self.touched
+        if _cp is not None:
+            self._apply_action_direct(action)
+            return
         for motor, speed, torque, a in zip(self.motors, self._speeds, self._torques, action):
             a = float(a)
             if a > 0.0:
@@ -85,9 +137,35 @@ class Walker:
                 motor.rate = 0.0
                 motor.max_force = 0.0
 
+    def _apply_action_direct(self, action) -> None:
+        # The same settings through Chipmunk's setters, without pymunk's per-attribute checks.
+        set_rate, set_force = _cp.cpSimpleMotorSetRate, _cp.cpConstraintSetMaxForce
+        for motor, speed, torque, a in zip(self.motors, self._speeds, self._torques, action):
+            a = float(a)
+            handle = motor._constraint
+            if a > 0.0:
+                set_rate(handle, -speed)
+                set_force(handle, torque * min(a, 1.0))
+            elif a < 0.0:
+                set_rate(handle, speed)
+                set_force(handle, torque * min(-a, 1.0))
+            else:
+                set_rate(handle, 0.0)
+                set_force(handle, 0.0)
+
     def joint_observation(self) -> list[float]:
         out: list[float] = []
-        contacts = self.contacts
+        contacts = self._seen_contacts
+        if _cp is not None:
+            angle, spin = _cp.cpBodyGetAngle, _cp.cpBodyGetAngularVelocity
+            for (ha, hb), speed, off, ci in zip(
+                self._motor_handles, self._speeds, self._offsets, self._contact_of_motor
+            ):
+                out.append(angle(hb) - angle(ha) + off)
+                out.append((spin(hb) - spin(ha)) / speed)
+                if ci is not None:
+                    out.append(1.0 if contacts[ci] > 0 else 0.0)
+            return out
         for (pa, pb), speed, off, ci in zip(
             self._motor_bodies, self._speeds, self._offsets, self._contact_of_motor
         ):
@@ -108,10 +186,20 @@ def _mixed_friction(box2d_friction: float) -> float:
 
 
 def build_walker(space: pymunk.Space, spec: BodySpec, x: float, ground_y: float,
-                 clearance: float = 0.0) -> Walker:
+                 clearance: float = 0.0, *, root_height: float | None = None,
+                 _settle: bool = True) -> Walker:
+    """Add `spec` to `space` at `x`; the root's origin goes `root_height` (default
+    `spec.spawn_height`) above `ground_y`, or else the lowest point `clearance` above it.
+    Parts with a `spawn_pose` are then settled (see `settle.settled_poses`)."""
     spec.validate()
-    poses = spawn_poses(spec)
-    dy = ground_y + clearance - _lowest_point(spec, poses)
+    poses = initial_poses(spec)
+    if root_height is None:
+        root_height = spec.spawn_height
+    if root_height is not None:
+        dy = ground_y + root_height
+    else:
+        dy = ground_y + clearance - _lowest_point(spec, poses)
+    margin = spec.contact_margin
     bodies: dict[str, pymunk.Body] = {}
     to_add = []
     for index, part in enumerate(spec.parts):
@@ -129,6 +217,11 @@ def build_walker(space: pymunk.Space, spec: BodySpec, x: float, ground_y: float,
         to_add.append(body)
         to_add.extend(shapes)
     space.add(*to_add)
+    if margin > 0.0:
+        # After the shapes' mass is accumulated: the radius then only changes collisions.
+        for shape in to_add:
+            if isinstance(shape, pymunk.Poly):
+                shape.unsafe_set_radius(margin)
     for part in spec.parts:
         px, py, pa = poses[part.name]
         body = bodies[part.name]
@@ -145,7 +238,9 @@ def build_walker(space: pymunk.Space, spec: BodySpec, x: float, ground_y: float,
         pivot.error_bias = JOINT_ERROR_BIAS
         constraints.append(pivot)
         if j.limits is not None:
-            limit = pymunk.RotaryLimitJoint(a, b, j.limits[0], j.limits[1])
+            lo = j.reference_angle + j.limits[0] - spec.limit_slack
+            hi = j.reference_angle + j.limits[1] + spec.limit_slack
+            limit = pymunk.RotaryLimitJoint(a, b, lo, hi)
             limit.error_bias = JOINT_ERROR_BIAS
             constraints.append(limit)
         if j.motor is not None:
@@ -157,6 +252,14 @@ def build_walker(space: pymunk.Space, spec: BodySpec, x: float, ground_y: float,
     for c in constraints:
         c.collide_bodies = False
     space.add(*constraints)
+    if _settle and any(p.spawn_pose is not None for p in spec.parts):
+        from env_service.bodies.settle import settled_poses
+
+        for name, (angle, px, py) in settled_poses(space, spec, x, ground_y, dy - ground_y,
+                                                    bodies).items():
+            body = bodies[name]
+            body.angle = angle
+            body.position = (px, py)
 
     walker = Walker(spec, bodies, motors, motor_bodies)
     _track_contacts(space, spec, walker)
@@ -179,7 +282,7 @@ def _contact_callbacks(walker: Walker, index: int, critical: bool, sensor: bool)
 
     def begin(arbiter, space, data):
         if critical:
-            walker.fallen = True
+            walker.touched = True
         if sensor:
             contacts[index] += 1
 

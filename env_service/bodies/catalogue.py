@@ -4,14 +4,19 @@ Dimensions are written in the original's pixel units and divided by SCALE (30 px
 Limbs are boxes hanging straight down from their top anchor at joint angle 0; a positive joint
 angle swings the child forward (towards +x). Densities follow the reference: 1 for limbs, 5 for
 body and head. classic_bipedal reproduces the reference walker (hull polygon, 8x34 px legs,
-hip limits [-0.8, 1.1], knee limits [-1.6, -0.1], speeds 4 and 6, torque 80); the other bodies are
-our own designs sized to the reference observation/action counts.
+hip limits [-0.8, 1.1] from the hips' reference angles, knee limits [-1.6, -0.1], speeds 4 and 6,
+torque 80), built as the original builds it and with Box2D's skin, contact timing and angular slop
+(see `classic_bipedal` and builder.py); the other bodies are our own designs sized to the
+reference observation/action counts, spawned in joint-consistent poses.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
+from env_service.bodies.climbers import CLIMBERS
+from env_service.bodies.swimmers import SWIMMERS
 from env_service.bodies.spec import BodySpec, JointSpec, MotorSpec, PartSpec, box
 from env_service.constants import SCALE
 
@@ -77,10 +82,37 @@ def _bipedal(name, hull_px, leg_down_px, upper_px, lower_px, hull_color, leg_col
 CLASSIC_HULL = [(-30, 9), (6, 9), (34, 1), (34, -8), (-30, -8)]
 
 
+# Box2D's engine figures that classic_bipedal emulates (see builder.py).
+BOX2D_SKIN = 0.02  # two polygon radii (b2_polygonRadius = 1 cm), the contact distance
+BOX2D_ANGULAR_SLOP = 2.0 * math.pi / 180.0  # b2_angularSlop
+
+
 def classic_bipedal() -> BodySpec:
-    return _bipedal("classic_bipedal", CLASSIC_HULL, -8, (8, 34), (6.4, 34),
+    """The original's old_classic_bipedal (the benchmark walker), built as the original builds it.
+
+    The original creates each thigh with its centre 9 px below the hull's centre and each shin
+    43 px below it, both tilted by -0.05 (left) / +0.05 (right); the hip anchors (8 px below the
+    hull's centre, 17 px above the thigh's) are then 16 px apart, and the knees start at 0, past
+    their -0.1 limit. The hull's origin is 2 x 34 px above the ground (Stump Tracks' rule for the
+    old morphology; Parkour's puts it at 2.5 m). pybox2d takes the legs' tilt as the hips' zero (reference angle), so the hip
+    ranges are [-0.85, 1.05] (left) and [-0.75, 1.15] (right) and the hips read 0 at spawn.
+    """
+    spec = _bipedal("classic_bipedal", CLASSIC_HULL, -8, (8, 34), (6.4, 34),
                     (127, 51, 229), (153, 76, 127),
                     "The reference BipedalWalker: hull, two legs of two segments.")
+    parts, joints = [spec.parts[0]], []
+    for part in spec.parts[1:]:
+        tilt = -0.05 if part.name.startswith("left") else 0.05
+        y_px = -9 if part.name.endswith("upper") else -43
+        parts.append(replace(part, spawn_pose=(0.0, y_px * P, tilt)))
+    for j in spec.joints:
+        joints.append(replace(j, reference_angle=j.init_angle) if j.name.endswith("hip") else j)
+    return replace(spec, parts=tuple(parts), joints=tuple(joints), spawn_height=2 * 34 * P,
+                   contact_margin=BOX2D_SKIN, contacts_lag_one_step=True,
+                   limit_slack=BOX2D_ANGULAR_SLOP,
+                   # Parkour's rule, AGENT_CENTER_HEIGHT = 2 x 34 - 8 px + 0.5 m: the feet start
+                   # about half a metre above the pad
+                   parkour_spawn_height=(2 * 34 - 8) * P + 0.5)
 
 
 def small_bipedal() -> BodySpec:
@@ -91,12 +123,26 @@ def small_bipedal() -> BodySpec:
 
 
 def amphibious_bipedal() -> BodySpec:
-    hull = [(-28, 4), (-18, 12), (10, 12), (30, 4), (30, -8), (-28, -8)]
-    # A flat paddle foot at the bottom of each lower leg, reaching forward.
-    foot = [(-4, -19), (12, -19), (12, -15), (-4, -15)]
-    return _bipedal("amphibious_bipedal", hull, -8, (8, 32), (6.4, 30),
-                    (38, 166, 154), (51, 122, 183),
-                    "Bipedal with a rounded hull and paddle feet.", foot_px=foot)
+    """The original's amphibious bipedal (PARKOUR.md §10.4): the classic bipedal's hull and legs,
+    hips 3 px below the hull's centre, legs straight at spawn; hull density 1.25 and legs 0.25 (the
+    water's is 1), hull friction 0.1; kind "amphibian": it never dies in water, its hull is not
+    critical in Parkour (in Stump Tracks it falls as every walker does), it keeps the head-angle
+    term, and its lidar fan in Parkour is "full". Its knees start at -0.1, their limit; the
+    original creates them straight, at 0, outside it, and lets the solver push them in."""
+    hull = PartSpec("hull", (_px(CLASSIC_HULL),), density=1.25, friction=0.1, critical=True,
+                    color=(112, 207, 36))
+    parts, joints = [hull], []
+    for side, i in (("left", -1), ("right", +1)):
+        p, j = _two_segment_leg(side, "hull", (0.0, -3 * P), (8, 34), (6.4, 34), (112, 207, 36),
+                                hip_init=0.0, knee_init=-0.1)
+        upper, lower = p
+        parts += [replace(upper, density=0.25, color=_shade((112, 207, 36), -25 * i)),
+                  replace(lower, density=0.25, color=_shade((255, 64, 10), -25 * i))]
+        joints += j
+    return BodySpec("amphibious_bipedal", tuple(parts), tuple(joints), head="hull",
+                    head_angle_penalty=True, torque_penalty_divisor=1.0, kind="amphibian",
+                    description="The original's amphibious bipedal: the classic bipedal's shape, "
+                                "a light hull and very light legs (densities 1.25 and 0.25).")
 
 
 def big_quadru() -> BodySpec:
@@ -235,6 +281,7 @@ def profile_chimpanzee() -> BodySpec:
         ]
     return BodySpec("profile_chimpanzee", tuple(parts), tuple(joints), head="head",
                     head_angle_penalty=False, torque_penalty_divisor=2.0,
+                    critical_in_parkour=True,  # as the original's, whose head and body stay critical
                     description="Knuckle-walking chimpanzee seen in profile: pelvis, chest and "
                                 "head, two three-segment arms and legs.")
 
@@ -249,15 +296,23 @@ BODIES = {
     "profile_chimpanzee": profile_chimpanzee,
     "amphibious_bipedal": amphibious_bipedal,
 }
+"""The walkers and the amphibian: every env takes them."""
+
+ENV_BODIES = {
+    "stump_tracks": tuple(BODIES),
+    "parkour": tuple(BODIES) + tuple(CLIMBERS) + tuple(SWIMMERS),
+}
+"""Which bodies each env takes (climbers need Parkour's ceiling, the fish its water)."""
 
 
 def get_body(name: str) -> BodySpec:
-    """The BodySpec for `name`; ValueError listing the known ids otherwise."""
-    try:
-        factory = BODIES[name]
-    except (KeyError, TypeError):
-        known = ", ".join(sorted(BODIES))
-        raise ValueError(f"unknown body {name!r}; known bodies: {known}") from None
+    """The BodySpec for `name` (a walker, climber or swimmer); ValueError listing the known ids otherwise."""
+    factory = BODIES.get(name) if isinstance(name, str) else None
+    if factory is None and isinstance(name, str):
+        factory = CLIMBERS.get(name) or SWIMMERS.get(name)
+    if factory is None:
+        known = ", ".join(sorted(BODIES) + sorted(CLIMBERS) + sorted(SWIMMERS))
+        raise ValueError(f"unknown body {name!r}; known bodies: {known}")
     spec = factory()
     spec.validate()
     return spec

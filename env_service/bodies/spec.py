@@ -2,13 +2,14 @@
 
 A body is a tree of parts rooted at the first part. Every other part hangs from exactly one
 joint whose `parent` appears earlier in `BodySpec.parts`. Geometry is in metres, in each part's
-own frame; a joint's angle is `child.angle - parent.angle` (0 when the two frames are aligned),
-the same convention as a Box2D revolute joint without reference angle.
+own frame; a joint's angle is `child.angle - parent.angle - reference_angle` (0 when the two
+frames are aligned and the reference angle is 0), the convention of a Box2D revolute joint.
 
 Observation layout that a spec implies (see `BodySpec.obs_size`): 4 head values, then for each
 motorised joint in order [angle + obs_angle_offset, speed / motor.speed] followed by the contact
 flag of `contact_part` when the joint names one, then the lidar fractions. Action i drives the
-i-th motorised joint.
+i-th motorised joint; a climber's grasp sensors take one action each after the motors
+(Parkour's layout is in `BodySpec.parkour_obs_size`).
 """
 
 from __future__ import annotations
@@ -35,6 +36,11 @@ class PartSpec:
     critical: bool = False  # touching the terrain ends the episode with FALL_REWARD
     contact_sensor: bool = False  # the part's terrain contact is tracked for observations
     color: Color = (160, 100, 140)
+    # (x, y, angle) of this part's origin relative to the root's at spawn, overriding the pose the
+    # joints' init_angle imply. The original builds some bodies this way, with joint anchors that
+    # do not coincide; the builder then pulls the joints together as Box2D's position solver does
+    # (no velocity gained, see settle.settle_spawn).
+    spawn_pose: tuple[float, float, float] | None = None
 
 
 @dataclass(frozen=True)
@@ -59,6 +65,29 @@ class JointSpec:
     motor: MotorSpec | None = None
     obs_angle_offset: float = 0.0
     contact_part: str | None = None  # reported right after this joint's angle and speed
+    # The relative angle (child.angle - parent.angle) the joint counts as its zero, as a Box2D
+    # revolute joint's referenceAngle: `limits` and the observed angle are measured from it.
+    # pybox2d sets it to the bodies' relative angle at creation (e.g. the old bipedal's hips, built
+    # with the legs tilted by +-0.05, have their zero there).
+    reference_angle: float = 0.0
+
+
+@dataclass(frozen=True)
+class GraspSensorSpec:
+    """A climber's grasp sensor: a sensor disc on ``part`` at ``point`` (that part's frame).
+
+    While its grasp action is > 0 and the disc overlaps a graspable body (a ceiling or a creeper),
+    the env pins the part to that body at the disc's centre (Parkour, PARKOUR.md §7).
+    """
+
+    part: str
+    point: tuple[float, float]
+    radius: float = 0.05
+    density: float = 1.0
+
+
+# Walkers and the amphibian run in both envs; climbers and swimmers (the fish) in Parkour only.
+BODY_KINDS = ("walker", "climber", "swimmer", "amphibian")
 
 
 @dataclass(frozen=True)
@@ -72,6 +101,27 @@ class BodySpec:
     head_angle_penalty: bool = True
     torque_penalty_divisor: float = 1.0  # e.g. number of limb pairs for many-legged bodies
     description: str = ""
+    kind: str = "walker"  # one of BODY_KINDS (climbers and swimmers live in Parkour only)
+    grasp_sensors: tuple[GraspSensorSpec, ...] = ()  # one extra action each, after the motors
+    # Parkour makes no part of a walker critical (the original builds its walkers so), except for
+    # bodies that keep their critical parts there; climbers always keep theirs.
+    critical_in_parkour: bool = False
+    # Box2D emulation (the original engine), see builder.py. spawn_height: height of the root's
+    # origin above the ground at spawn (None: the lowest point stands on the ground).
+    spawn_height: float | None = None
+    # Box2D gives polygons a skin (b2_polygonRadius, 1 cm each side): bodies rest about 1.5 cm
+    # apart and a contact is reported while the skins touch. contact_margin rounds every polygon
+    # of the body by this radius for collisions (mass and inertia stay those of the bare polygon).
+    contact_margin: float = 0.0
+    # Box2D updates contacts at the start of a step, before the solve: the flags and the fall test
+    # then lag the positions by one step. True reports them so.
+    contacts_lag_one_step: bool = False
+    # Box2D lets loaded joints rest up to its angular slop (2 degrees) past a limit; the builder
+    # widens every joint limit by this much on each side.
+    limit_slack: float = 0.0
+    # The root's spawn height in Parkour, where the original uses another rule than Stump Tracks'
+    # for some bodies (None: spawn_height, as in Stump Tracks).
+    parkour_spawn_height: float | None = None
 
     @property
     def motors(self) -> tuple[JointSpec, ...]:
@@ -79,12 +129,21 @@ class BodySpec:
 
     @property
     def action_size(self) -> int:
-        return len(self.motors)
+        return len(self.motors) + len(self.grasp_sensors)
+
+    @property
+    def motor_obs_size(self) -> int:
+        return sum(2 + (j.contact_part is not None) for j in self.motors)
 
     @property
     def obs_size(self) -> int:
-        per_motor = sum(2 + (j.contact_part is not None) for j in self.motors)
-        return 4 + per_motor + N_LIDARS
+        """Stump Tracks' observation size: 4 head values, the motors, the lidar fractions."""
+        return 4 + self.motor_obs_size + N_LIDARS
+
+    @property
+    def parkour_obs_size(self) -> int:
+        """Parkour's: 6 head values, the motors, 2 per grasp sensor, lidar fractions and types."""
+        return 6 + self.motor_obs_size + 2 * len(self.grasp_sensors) + 2 * N_LIDARS
 
     def part(self, name: str) -> PartSpec:
         for p in self.parts:
@@ -112,15 +171,29 @@ class BodySpec:
             if j.child in seen or j.child not in names:
                 raise ValueError(
                     f"{self.name}: joint {j.name!r} child {j.child!r} invalid or reused")
-            if j.limits is not None and not j.limits[0] <= j.init_angle <= j.limits[1]:
+            if (j.limits is not None
+                    and not j.limits[0] <= j.init_angle - j.reference_angle <= j.limits[1]):
                 raise ValueError(f"{self.name}: joint {j.name!r} starts outside its limits")
             if j.contact_part is not None and not self.part(j.contact_part).contact_sensor:
                 raise ValueError(f"{self.name}: joint {j.name!r} reports a part without sensor")
             seen.add(j.child)
         if seen != set(names):
             raise ValueError(f"{self.name}: parts not connected: {sorted(set(names) - seen)}")
-        if not any(p.critical for p in self.parts):
+        if self.parts[0].spawn_pose is not None:
+            raise ValueError(f"{self.name}: the root part is the spawn origin, it takes no spawn_pose")
+        if not (self.contact_margin >= 0.0 and self.limit_slack >= 0.0):
+            raise ValueError(f"{self.name}: contact_margin and limit_slack must be >= 0")
+        if self.kind != "swimmer" and not any(p.critical for p in self.parts):  # the fish has none
             raise ValueError(f"{self.name}: at least one part must be critical")
+        if self.kind not in BODY_KINDS:
+            raise ValueError(f"{self.name}: kind must be one of {BODY_KINDS}, got {self.kind!r}")
+        if (self.kind == "climber") != bool(self.grasp_sensors):
+            raise ValueError(f"{self.name}: climbers, and only climbers, have grasp sensors")
+        for g in self.grasp_sensors:
+            if g.part not in names:
+                raise ValueError(f"{self.name}: grasp sensor on unknown part {g.part!r}")
+            if not (g.radius > 0 and g.density >= 0):
+                raise ValueError(f"{self.name}: grasp sensor on {g.part!r} needs a positive radius")
 
 
 def box(width: float, height: float, cx: float = 0.0, cy: float = 0.0) -> Polygon:

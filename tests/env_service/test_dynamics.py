@@ -102,14 +102,19 @@ def test_truncation_at_episode_cap():
     assert StumpTracksEnv().max_episode_steps == 2000
 
 
-def test_classic_bipedal_stands_with_zero_actions():
+def test_classic_bipedal_limp_collapses_like_the_original():
+    # The original's old bipedal, limp, folds its knees at once (past -1 rad by its step 7) and
+    # sits on them; its hull touches the ground after about 110 steps (14 of 20 seeds).
     env = StumpTracksEnv()
     env.reset(seed=0)
     head = env.walker.head
-    for _ in range(100):
-        _, reward, term, trunc, info = env.step(np.zeros(4))
+    knees = []
+    for _ in range(50):
+        obs, reward, term, trunc, info = env.step(np.zeros(4))
         assert not term and not trunc and reward > -1.0
-    assert head.position.y > 4.5  # ground at 3.33 m, hull spawns at 5.87 m
+        knees.append(min(obs[6], obs[11]) - 1.0)
+    assert min(knees[:10]) < -1.0 and min(knees) < -1.55
+    assert head.position.y > 4.5  # ground at 3.33 m, hull spawns at 5.6 m, settles at 5.7 m
     assert not env.walker.fallen
 
 

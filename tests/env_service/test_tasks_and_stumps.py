@@ -51,14 +51,21 @@ def test_stump_heights_follow_the_task_mean():
     assert 0.05 < heights.std() < 0.15  # N(mu, 0.1)
 
 
-def test_heights_clipped_at_minimum_and_negative_mean_clipped_to_zero():
+def test_heights_clipped_at_minimum_and_negative_mean_drawn_as_is():
     env = StumpTracksEnv()
-    env.reset(seed=3, options={"task": {"stump_height": -3.0, "obstacle_spacing": 1.0}})
+    env.reset(seed=3, options={"task": {"stump_height": 0.0, "obstacle_spacing": 1.0}})
     heights = np.array([h for _, _, h in _measured_stumps(env)]) / TERRAIN_STEP
-    # mu_s = max(0, -3) = 0: about half the draws are below 0.05 and clipped to it.
+    # mu_s = 0: about half the draws are below 0.05 and floored to it.
     assert heights.min() == pytest.approx(0.05)
     assert 0.3 < np.mean(np.isclose(heights, 0.05)) < 0.8
     assert heights.max() < 0.5
+    # The original draws N(mu_s, 0.1) around a negative mean too, then floors: every stump of
+    # mu_s = -3 (and all but about 1 in 40 of mu_s = -0.15) sits at the floor.
+    for mean, floored in ((-3.0, 1.0), (-0.15, 0.9)):
+        env.reset(seed=3, options={"task": {"stump_height": mean, "obstacle_spacing": 1.0}})
+        heights = np.array([h for _, _, h in _measured_stumps(env)]) / TERRAIN_STEP
+        assert heights.min() == pytest.approx(0.05)
+        assert np.mean(np.isclose(heights, 0.05)) >= floored
 
 
 def test_negative_spacing_gives_minimum_gap():
