@@ -14,7 +14,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     esub = env.add_subparsers(dest="env_cmd", required=True)
 
     serve = esub.add_parser("serve", help="serve a batch of envs over the bus (spec, reset, batched step)")
-    serve.add_argument("--env", default="stump_tracks", choices=("stump_tracks",))
+    serve.add_argument("--env", default="stump_tracks", choices=("stump_tracks", "parkour"))
     serve.add_argument("--body", default="classic_bipedal")
     serve.add_argument("--num-envs", type=int, default=1)
     serve.add_argument("--listen", action="append", default=None,
@@ -27,8 +27,10 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     serve.set_defaults(func=cmd_serve)
 
     video = esub.add_parser("video", help="write a GIF (or MP4 with imageio-ffmpeg) of a policy on one task")
+    video.add_argument("--env", default="stump_tracks", choices=("stump_tracks", "parkour"))
     video.add_argument("--body", default="classic_bipedal")
-    video.add_argument("--task", default=None, help="e.g. stump_height=1.0,obstacle_spacing=2.0")
+    video.add_argument("--task", default=None,
+                       help="e.g. stump_height=1.0,obstacle_spacing=2.0 (Parkour: cppn_input_0=-0.2,...)")
     video.add_argument("--steps", type=int, default=300)
     video.add_argument("--policy", default="random", choices=("random", "zero", "heuristic"),
                        help="'heuristic' is the scripted gait of classic_bipedal")
@@ -37,7 +39,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     video.add_argument("--out", default="out.gif", help=".gif or .mp4")
     video.set_defaults(func=cmd_video)
 
-    bodies = esub.add_parser("bodies", help="the embodiments with their observation and action sizes")
+    bodies = esub.add_parser("bodies", help="the embodiments with their observation and action sizes per env")
     bodies.set_defaults(func=cmd_bodies)
 
 
@@ -64,7 +66,8 @@ def cmd_video(args: argparse.Namespace) -> int:
 
     try:
         task = parse_task(args.task)
-        frames = record(body=args.body, task=task, steps=args.steps, policy=args.policy, seed=args.seed)
+        frames = record(body=args.body, task=task, steps=args.steps, policy=args.policy, seed=args.seed,
+                        env=args.env)
         out = write(frames, args.out, fps=args.fps)
     except (ValueError, RuntimeError) as exc:
         print(f"tma env video: {exc}", file=sys.stderr)
@@ -74,9 +77,12 @@ def cmd_video(args: argparse.Namespace) -> int:
 
 
 def cmd_bodies(args: argparse.Namespace) -> int:
-    from .bodies import BODIES, get_body
+    from .bodies import ENV_BODIES, get_body
 
-    for name in BODIES:
+    for name in ENV_BODIES["parkour"]:
         spec = get_body(name)
-        print(f"{name}: {spec.obs_size} observations, {spec.action_size} actions. {spec.description}")
+        sizes = f"Parkour {spec.parkour_obs_size} observations, {spec.action_size} actions"
+        if spec.kind in ("walker", "amphibian"):
+            sizes = f"Stump Tracks {spec.obs_size} observations, {sizes}"
+        print(f"{name} ({spec.kind}): {sizes}. {spec.description}")
     return 0

@@ -1,7 +1,8 @@
 """Ten range finders fanning from straight down (ray 0) to nearly straight ahead.
 
 Ray i points at angle 1.5 * i / 10 from the downward vertical towards +x, in world axes (not
-turning with the head), reaches LIDAR_RANGE metres and sees the terrain only. A reading is the
+turning with the head), reaches LIDAR_RANGE metres and sees the terrain only. ``cast`` also takes
+other ray vectors and a shape filter (Parkour's fans use it). A reading is the
 fraction of the range at the first hit, 1.0 when nothing is hit.
 
 Speed: pymunk's Space.segment_query_first builds Python result objects per ray (~3.7 us each);
@@ -34,22 +35,22 @@ except (ImportError, AttributeError):  # pragma: no cover - other pymunk version
     _QUERY_FIRST = None
 
 
-def _cast_public(space: pymunk.Space, origin) -> list[float]:
+def _cast_public(space: pymunk.Space, origin, offsets=_OFFSETS, shape_filter=LIDAR_FILTER) -> list[float]:
     x, y = origin
     query = space.segment_query_first
     out = []
-    for dx, dy in _OFFSETS:
-        hit = query((x, y), (x + dx, y + dy), 0.0, LIDAR_FILTER)
+    for dx, dy in offsets:
+        hit = query((x, y), (x + dx, y + dy), 0.0, shape_filter)
         out.append(1.0 if hit is None else hit.alpha)
     return out
 
 
-def _cast_direct(space: pymunk.Space, origin) -> list[float]:
+def _cast_direct(space: pymunk.Space, origin, offsets=_OFFSETS, shape_filter=LIDAR_FILTER) -> list[float]:
     x, y = origin
     start = (x, y)
-    cspace, info, query, filt = space._space, _INFO, _QUERY_FIRST, LIDAR_FILTER
+    cspace, info, query, filt = space._space, _INFO, _QUERY_FIRST, shape_filter
     out = []
-    for dx, dy in _OFFSETS:
+    for dx, dy in offsets:
         query(cspace, start, (x + dx, y + dy), 0.0, filt, info)
         out.append(info.alpha)
     return out

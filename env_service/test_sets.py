@@ -5,6 +5,13 @@ stump_tracks v1: the 100 tasks of the original test set, a 10 x 10 grid with
 stump_height = np.linspace(0, 3, 10) and obstacle_spacing = np.linspace(0, 6, 10) (both ends
 included), ordered with stump_height as the outer loop. `make_stump_tracks_v1()` regenerates the
 list; the JSON file is the reference copy.
+
+parkour_walking, parkour_swimming, parkour_climbing v1: the original's three Parkour test sets, 100
+tasks each with all eight columns (the CPPN inputs, water level, creeper width, height and spacing,
+and the smoothing divisor), converted from its pickles (MIT licence; `data/parkour/PROVENANCE.md`).
+Their CPPN columns are named `input_vector_i` in the files and `cppn_input_i` here, as everywhere in
+this project. Many of their tasks lie outside the training bounds (another divisor, another creeper
+width), on purpose.
 """
 
 from __future__ import annotations
@@ -13,7 +20,13 @@ import json
 from pathlib import Path
 
 DATA_DIR = Path(__file__).resolve().parent / "data"
-KNOWN = {("stump_tracks", 1): "stump_tracks_test_set_v1.json"}
+KNOWN = {
+    ("stump_tracks", 1): "stump_tracks_test_set_v1.json",
+    ("parkour_walking", 1): "parkour/parkour_walking_test_set_v1.json",
+    ("parkour_swimming", 1): "parkour/parkour_swimming_test_set_v1.json",
+    ("parkour_climbing", 1): "parkour/parkour_climbing_test_set_v1.json",
+}
+_RENAMED = {f"input_vector_{i}": f"cppn_input_{i}" for i in range(3)}
 
 
 def make_stump_tracks_v1() -> list[dict[str, float]]:
@@ -25,13 +38,17 @@ def make_stump_tracks_v1() -> list[dict[str, float]]:
             for h in heights for s in spacings]
 
 
-def load_test_set(name: str = "stump_tracks", version: int = 1) -> list[dict[str, float]]:
-    """The tasks of a named test set, as a list of {parameter: value} dicts (a fresh copy)."""
+def test_set_path(name: str = "stump_tracks", version: int = 1) -> Path:
+    """The JSON file of a named test set."""
     try:
-        filename = KNOWN[(name, version)]
-    except KeyError:
+        return DATA_DIR / KNOWN[(name, version)]
+    except (KeyError, TypeError):
         known = ", ".join(f"{n} v{v}" for n, v in sorted(KNOWN))
         raise ValueError(f"unknown test set {name!r} version {version!r}; known: {known}") from None
-    with open(DATA_DIR / filename, encoding="utf-8") as f:
+
+
+def load_test_set(name: str = "stump_tracks", version: int = 1) -> list[dict[str, float]]:
+    """The tasks of a named test set, as a list of {parameter: value} dicts (a fresh copy)."""
+    with open(test_set_path(name, version), encoding="utf-8") as f:
         data = json.load(f)
-    return [dict(task) for task in data["tasks"]]
+    return [{_RENAMED.get(k, k): float(v) for k, v in task.items()} for task in data["tasks"]]

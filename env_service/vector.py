@@ -13,10 +13,16 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from env_service import tasks as stump_tasks
+from env_service.parkour import tasks as parkour_tasks
+from env_service.parkour.env import ParkourEnv
 from env_service.stump_tracks import StumpTracksEnv
-from env_service.tasks import PARAM_NAMES, validate_task
 
-ENVS = {"stump_tracks": (StumpTracksEnv, PARAM_NAMES)}
+# name -> (env class, the task names teachers use, the task validator)
+ENVS = {
+    "stump_tracks": (StumpTracksEnv, stump_tasks.PARAM_NAMES, stump_tasks.validate_task),
+    "parkour": (ParkourEnv, parkour_tasks.PARAM_NAMES, parkour_tasks.validate_task),
+}
 
 
 class EnvBatch:
@@ -25,7 +31,7 @@ class EnvBatch:
             raise ValueError(f"unknown env {env!r}; known envs: {', '.join(sorted(ENVS))}")
         if not isinstance(num_envs, int) or num_envs < 1:
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
-        cls, self.task_names = ENVS[env]
+        cls, self.task_names, self._validate_task = ENVS[env]
         self.env_name, self.body, self.num_envs = env, body, num_envs
         self.envs = [cls(body=body) for _ in range(num_envs)]
         first = self.envs[0]
@@ -41,7 +47,7 @@ class EnvBatch:
             return [None] * self.num_envs
         if len(tasks) != self.num_envs:
             raise ValueError(f"{len(tasks)} tasks for {self.num_envs} envs")
-        return [None if t is None else validate_task(t, base=env.task) for t, env in zip(tasks, self.envs)]
+        return [None if t is None else self._validate_task(t, base=env.task) for t, env in zip(tasks, self.envs)]
 
     def reset(self, seeds: Sequence[int | None] | None = None,
               tasks: Sequence[Mapping[str, Any] | None] | None = None) -> tuple[np.ndarray, list[dict]]:

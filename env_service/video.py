@@ -15,13 +15,29 @@ import numpy as np
 from PIL import Image, ImageDraw
 
 from env_service.constants import FPS
-from env_service.stump_tracks import StumpTracksEnv
 
 POLICIES = ("random", "zero", "heuristic")
+ENVS = ("stump_tracks", "parkour")
 
 
-def make_policy(name: str, env: StumpTracksEnv, seed: int = 0) -> Callable[[np.ndarray], np.ndarray]:
-    """A policy by name: uniform random actions, zeros, or the scripted gait (classic_bipedal only)."""
+def make_env(env: str, body: str, **kwargs):
+    """A Stump Tracks or Parkour env by name (ValueError for another name)."""
+    if env == "stump_tracks":
+        from env_service.stump_tracks import StumpTracksEnv
+
+        return StumpTracksEnv(body=body, **kwargs)
+    if env == "parkour":
+        from env_service.parkour.env import ParkourEnv
+
+        return ParkourEnv(body=body, **kwargs)
+    raise ValueError(f"unknown env {env!r}; choose one of {', '.join(ENVS)}")
+
+
+def make_policy(name: str, env, seed: int = 0) -> Callable[[np.ndarray], np.ndarray]:
+    """A policy by name: uniform random actions, zeros, or the scripted gait (classic_bipedal only).
+
+    On Parkour the gait reads the Stump Tracks part of the observation (it ignores the water, death
+    and lidar-type values) and climbers get no heuristic."""
     if name == "random":
         rng = np.random.default_rng(seed)
         low, high = env.action_space.low, env.action_space.high
@@ -34,7 +50,9 @@ def make_policy(name: str, env: StumpTracksEnv, seed: int = 0) -> Callable[[np.n
 
         if env.body_spec.name != "classic_bipedal":
             raise ValueError("the heuristic policy (scripted gait) exists only for classic_bipedal")
-        return ScriptedGait()
+        if env.observation_space.shape[0] == env.body_spec.obs_size:
+            return ScriptedGait()
+        return StumpTracksView(ScriptedGait())
     raise ValueError(f"unknown policy {name!r}; choose one of {', '.join(POLICIES)}")
 
 
@@ -44,12 +62,28 @@ def _caption(frame: np.ndarray, text: str) -> Image.Image:
     return img
 
 
+class StumpTracksView:
+    """Feeds a Stump Tracks walker policy the matching part of a Parkour walker observation."""
+
+    def __init__(self, policy):
+        self.policy = policy
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        n_joint = len(obs) - 26  # 6 head values before the joints, 10 lidar fractions and 10 types after
+        return self.policy(np.concatenate([obs[:4], obs[6:6 + n_joint + 10]]))
+
+    def reset(self) -> None:
+        if hasattr(self.policy, "reset"):
+            self.policy.reset()
+
+
 def record(body: str = "classic_bipedal", task: dict[str, float] | None = None, steps: int = 300,
-           policy: str = "random", seed: int = 0, max_episode_steps: int | None = None) -> list[Image.Image]:
+           policy: str = "random", seed: int = 0, max_episode_steps: int | None = None,
+           env: str = "stump_tracks") -> list[Image.Image]:
     if steps < 0:
         raise ValueError("steps must be >= 0")
-    env = StumpTracksEnv(body=body, render_mode="rgb_array",
-                         **({} if max_episode_steps is None else {"max_episode_steps": max_episode_steps}))
+    env = make_env(env, body, render_mode="rgb_array",
+                   **({} if max_episode_steps is None else {"max_episode_steps": max_episode_steps}))
     act = make_policy(policy, env, seed)
     obs, _ = env.reset(seed=seed, options={"task": task} if task else None)
     frames = [_caption(env.render(), f"step 0  return 0.0  {policy}")]

@@ -1,7 +1,8 @@
-"""Random-action steps/s of Stump Tracks per body, reset time, and Gymnasium's Box2D BipedalWalker as baseline.
+"""Random-action steps/s of Stump Tracks or Parkour per body, reset time, and their baselines.
 
-Usage: python -m perf.env_steps [--env stump_tracks] [--body classic_bipedal] [--steps 20000]
+Usage: python -m perf.env_steps [--env stump_tracks|parkour] [--body classic_bipedal] [--steps 20000]
                                 [--body-steps 5000] [--bodies all] [--resets 300] [--repeats 3]
+                                [--water LEVEL]
 
 Everything runs in this one process, one after the other, so each figure is one core's.  Actions are
 uniform in [-1, 1] (float32, pre-drawn); an episode that ends is reset inside the timed loop, as a
@@ -13,6 +14,18 @@ The baseline needs the box2d extra (``pip install "gymnasium[box2d]"``); without
 figures are null and ``baseline_error`` says why.  The task defaults to a mid-range one (stump height
 1.0, spacing 3.0).  The last line is one JSON object with ``steps_per_s``, ``baseline_steps_per_s``,
 ``ratio`` (ours / baseline), ``reset_ms`` for the chosen body and ``per_body`` figures.
+
+``--env parkour`` times Parkour (the medium box's centre task, no water, sparse low creepers) for
+``--body`` and, in ``per_body``, for every body, against targets of 10,000 steps/s for walkers (the
+amphibian too) and 5,000 for climbers and the fish and resets under 5 ms (climbers, whose reset
+includes 6 hanging steps: 10 ms). Its baseline is Stump Tracks' classic_bipedal timed in the same
+run, interleaved (the original's own Parkour figures on Box2D are 6,681 steps/s for the walker and
+2,772 for the climbing chimpanzee, resets 6-8 and 22-24 ms; they are quoted in the output, not
+measured here). ``--water LEVEL`` (Parkour, > 0) also times the same task with that water level, in
+the same run: ``wet_steps_per_s`` for ``--body`` (interleaved with the dry runs) and a ``wet`` entry
+per body, against targets of 5,000 steps/s for walkers and the fish and 2,500 for climbers, resets
+under 10 ms (the original's water made them 900, 800 and 357 steps/s; quoted, not measured). At
+level 1 every part is under water; near 0.85 the start pad is 1.5 m deep, parts cross the surface.
 """
 
 from __future__ import annotations
@@ -69,6 +82,91 @@ def _baseline(seed: int):
         return None, f"{type(exc).__name__}: {exc}".strip()[:300]
 
 
+PARKOUR_TARGETS = {"walker": (10000.0, 5.0), "amphibian": (10000.0, 5.0), "climber": (5000.0, 10.0),
+                   "swimmer": (5000.0, 5.0)}  # steps/s, reset ms
+WET_TARGETS = {"walker": (5000.0, 10.0), "amphibian": (5000.0, 10.0), "climber": (2500.0, 10.0),
+               "swimmer": (5000.0, 10.0)}
+ORIGINAL_PARKOUR = {"walker": {"steps_per_s": 6681, "reset_ms": "6-8"},
+                    "climber": {"steps_per_s": 2772, "reset_ms": "22-24"},
+                    "swimmer": {"steps_per_s": 4897, "reset_ms": "6-8"}}
+ORIGINAL_PARKOUR_WET = {"walker": {"steps_per_s": 900}, "climber": {"steps_per_s": 357},
+                        "swimmer": {"steps_per_s": "784-820"}}
+
+
+def _parkour(body: str, seed: int, water: float = 0.0):
+    from env_service.parkour.env import ParkourEnv
+
+    env = ParkourEnv(body=body, task={"water_level": water})
+    env.reset(seed=seed)
+    return env
+
+
+def measure_parkour(args: argparse.Namespace) -> dict[str, Any]:
+    from env_service.bodies import ENV_BODIES, get_body
+
+    rng = np.random.default_rng(args.seed)
+    wet = args.water > 0.0
+    ours = _parkour(args.body, args.seed)
+    ours_wet = _parkour(args.body, args.seed, args.water) if wet else None
+    stump = _ours("classic_bipedal", {"stump_height": args.stump_height, "obstacle_spacing": args.obstacle_spacing},
+                  args.seed)
+    actions = rng.uniform(-1, 1, (args.steps, ours.action_space.shape[0])).astype(np.float32)
+    stump_actions = rng.uniform(-1, 1, (args.steps, 4)).astype(np.float32)
+    _steps_per_s(ours, actions[:500], ours.reset)
+    _steps_per_s(stump, stump_actions[:500], stump.reset)
+    if wet:
+        _steps_per_s(ours_wet, actions[:500], ours_wet.reset)
+    chunk = max(1, args.steps // args.repeats)
+    ours_runs, stump_runs, wet_runs = [], [], []
+    for r in range(args.repeats):
+        part = slice(r * chunk, (r + 1) * chunk)
+        ours_runs.append(_steps_per_s(ours, actions[part], ours.reset))
+        stump_runs.append(_steps_per_s(stump, stump_actions[part], stump.reset))
+        if wet:
+            wet_runs.append(_steps_per_s(ours_wet, actions[part], ours_wet.reset))
+    bodies = list(ENV_BODIES["parkour"]) if args.bodies == "all" else [b for b in args.bodies.split(",") if b]
+    per_body = {}
+    resets = max(20, args.resets // 5)
+    for body in bodies:
+        env = _parkour(body, args.seed)
+        kind = get_body(body).kind
+        acts = rng.uniform(-1, 1, (args.body_steps, env.action_space.shape[0])).astype(np.float32)
+        _steps_per_s(env, acts[:200], env.reset)
+        target_sps, target_reset = PARKOUR_TARGETS[kind]
+        per_body[body] = {"kind": kind, "steps_per_s": round(_steps_per_s(env, acts, env.reset), 1),
+                          "reset_ms": round(_reset_ms(env, resets, None), 3),
+                          "target_steps_per_s": target_sps, "target_reset_ms": target_reset,
+                          "obs": int(env.observation_space.shape[0]), "actions": int(env.action_space.shape[0])}
+        if wet:
+            env = _parkour(body, args.seed, args.water)
+            _steps_per_s(env, acts[:200], env.reset)
+            target_sps, target_reset = WET_TARGETS[kind]
+            per_body[body]["wet"] = {"water_level": args.water,
+                                     "steps_per_s": round(_steps_per_s(env, acts, env.reset), 1),
+                                     "reset_ms": round(_reset_ms(env, resets, None), 3),
+                                     "target_steps_per_s": target_sps, "target_reset_ms": target_reset}
+    kind = get_body(args.body).kind
+    extra = {}
+    if wet:
+        extra = {"water_level": args.water, "wet_steps_per_s": round(statistics.median(wet_runs), 1),
+                 "wet_reset_ms": round(_reset_ms(ours_wet, args.resets, None), 3),
+                 "wet_target_steps_per_s": WET_TARGETS[kind][0], "original_box2d_wet": ORIGINAL_PARKOUR_WET}
+    return {
+        "env": "parkour", "body": args.body, "kind": kind, "task": ours.task, "steps": args.steps,
+        "repeats": args.repeats,
+        "steps_per_s": round(statistics.median(ours_runs), 1),
+        "reset_ms": round(_reset_ms(ours, args.resets, None), 3),
+        "target_steps_per_s": PARKOUR_TARGETS[kind][0], "target_reset_ms": PARKOUR_TARGETS[kind][1],
+        "baseline": "our Stump Tracks, classic_bipedal, same run, interleaved",
+        "baseline_steps_per_s": round(statistics.median(stump_runs), 1),
+        "ratio": round(statistics.median(ours_runs) / statistics.median(stump_runs), 3),
+        "original_box2d": ORIGINAL_PARKOUR,
+        **extra,
+        "per_body": per_body,
+        "python": platform.python_version(), "cpu_count": os.cpu_count(),
+    }
+
+
 def measure(args: argparse.Namespace) -> dict[str, Any]:
     from env_service.bodies import BODIES
 
@@ -120,7 +218,7 @@ def measure(args: argparse.Namespace) -> dict[str, Any]:
 
 def main(argv=None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--env", default="stump_tracks", choices=("stump_tracks",))
+    parser.add_argument("--env", default="stump_tracks", choices=("stump_tracks", "parkour"))
     parser.add_argument("--body", default="classic_bipedal")
     parser.add_argument("--steps", type=int, default=20000, help="timed steps of --body and of the baseline")
     parser.add_argument("--body-steps", type=int, default=5000, help="timed steps per body for per_body")
@@ -130,10 +228,16 @@ def main(argv=None) -> dict:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--stump-height", type=float, default=1.0)
     parser.add_argument("--obstacle-spacing", type=float, default=3.0)
+    parser.add_argument("--water", type=float, default=0.0, metavar="LEVEL",
+                        help="Parkour: also time the task with this water level (0 < LEVEL <= 1), same run")
     args = parser.parse_args(argv)
-    result = measure(args)
+    result = measure_parkour(args) if args.env == "parkour" else measure(args)
     for body, fig in result["per_body"].items():
-        print(f"{body:>20}: {fig['steps_per_s']:>9.1f} steps/s, reset {fig['reset_ms']:.3f} ms")
+        line = f"{body:>20}: {fig['steps_per_s']:>9.1f} steps/s, reset {fig['reset_ms']:.3f} ms"
+        if "wet" in fig:
+            line += f"; water {fig['wet']['water_level']:g}: {fig['wet']['steps_per_s']:>9.1f} steps/s, " \
+                    f"reset {fig['wet']['reset_ms']:.3f} ms"
+        print(line)
     print(json.dumps(result), flush=True)
     return result
 

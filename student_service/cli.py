@@ -24,7 +24,11 @@ from typing import Any
 
 from protocol.session import DEFAULT_ENDPOINT
 
-ENVS = ("stump_tracks",)
+ENVS = ("stump_tracks", "parkour")
+# The test set a student is evaluated on when --test-set is not given: Stump Tracks has one; in
+# Parkour it follows the body's kind, as in the paper (walkers, climbers and swimmers each have theirs).
+PARKOUR_TEST_SETS = {"walker": "parkour_walking", "climber": "parkour_climbing", "swimmer": "parkour_swimming",
+                     "amphibian": "parkour_walking"}
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -52,6 +56,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     tr.add_argument("--env-connect", action="append", default=None,
                     help="env worker endpoint (default tcp/127.0.0.1:7448; --namespace applies)")
     tr.add_argument("--body", default="classic_bipedal")
+    tr.add_argument("--test-set", default=None,
+                    help="evaluation test set (default: the env's; Parkour: parkour_walking, parkour_climbing or "
+                         "parkour_swimming by the body's kind)")
     tr.add_argument("--max-episode-steps", type=int, default=None, help="shorter episodes (default: the env's 2000)")
     tr.add_argument("--algo", default="sac", choices=("sac", "ppo"))
     tr.add_argument("--hp", action="append", default=[], metavar="NAME=VALUE",
@@ -95,10 +102,11 @@ def make_env_factory(env: str, body: str, max_episode_steps: int | None):
 
     import env_service
 
+    env_id = {"stump_tracks": env_service.ENV_ID, "parkour": env_service.PARKOUR_ENV_ID}[env]
     kwargs: dict[str, Any] = {"body": body, "disable_env_checker": True}
     if max_episode_steps:
         kwargs["max_episode_steps"] = max_episode_steps
-    return lambda: gymnasium.make(env_service.ENV_ID, **kwargs)
+    return lambda: gymnasium.make(env_id, **kwargs)
 
 
 def _remote_env(args: argparse.Namespace):
@@ -113,9 +121,18 @@ def _remote_env(args: argparse.Namespace):
     return env
 
 
-def _test_tasks(env: str) -> list[dict[str, float]]:
+def default_test_set(env: str, body: str) -> str:
+    """The test set of ``env`` for ``body`` (ValueError for an unknown body)."""
+    if env != "parkour":
+        return env
+    from env_service.bodies import get_body
+
+    return PARKOUR_TEST_SETS[get_body(body).kind]
+
+
+def _test_tasks(args: argparse.Namespace) -> list[dict[str, float]]:
     from env_service.test_sets import load_test_set
-    return load_test_set(env)
+    return load_test_set(args.test_set or default_test_set(args.env, args.body))
 
 
 def _build_teacher(args: argparse.Namespace, resumes: int):
@@ -171,6 +188,12 @@ def cmd_train(args: argparse.Namespace) -> int:
             print(f"tma student train: {INSTALL_HINT}", file=sys.stderr)
             return 2
 
+    try:
+        test_tasks = _test_tasks(args)
+    except ValueError as e:  # unknown body or test set
+        print(f"tma student train: {e}", file=sys.stderr)
+        return 2
+
     import torch
 
     from .train import CHECKPOINT, Trainer, TrainConfig, make_student
@@ -213,10 +236,11 @@ def cmd_train(args: argparse.Namespace) -> int:
         train_env.close()
         raise
     try:
-        run_info = {"env": args.env, "body": args.body, "max_episode_steps": args.max_episode_steps,
+        run_info = {"env": args.env, "body": args.body, "test_set": args.test_set or default_test_set(args.env, args.body),
+                    "max_episode_steps": args.max_episode_steps,
                     "env_worker": args.env_worker, "teacher_source": args.teacher or f"remote:{args.teacher_curriculum}",
                     "device": str(student.device), **extra_info}
-        trainer = Trainer(student, teacher, lambda: train_env, run_dir, config, test_tasks=_test_tasks(args.env),
+        trainer = Trainer(student, teacher, lambda: train_env, run_dir, config, test_tasks=test_tasks,
                           resume=args.resume, run_info=run_info, make_eval_env=make_eval_env,
                           replayable_env=not args.env_worker, tensorboard_dir=args.tensorboard)
         for sig in (signal.SIGINT, signal.SIGTERM):

@@ -59,7 +59,7 @@ def test_stump_tracks_test_set_is_the_10x10_grid():
 
 
 def test_unknown_test_set_raises():
-    with pytest.raises(ValueError, match="known: stump_tracks v1"):
+    with pytest.raises(ValueError, match="known: parkour_climbing v1, .*stump_tracks v1"):
         load_test_set("parkour", 1)
     with pytest.raises(ValueError):
         load_test_set("stump_tracks", 2)

@@ -1,0 +1,109 @@
+"""Climbing: the hanging start, holding, letting go, and grasping only with action > 0 and a
+graspable (ceiling or creeper) within reach."""
+
+import numpy as np
+import pytest
+
+from env_service.parkour.constants import COLLTYPE_CREEPER
+from env_service.parkour.env import ParkourEnv
+from env_service.parkour.terrain import flat_heights
+
+CREEPERS = {"creepers_height": 3.0, "creepers_spacing": 0.0}  # 3 m creepers on every other segment
+
+
+def _actions(env, grasp):
+    a = np.zeros(env.action_space.shape[0])
+    a[-2:] = grasp
+    return a
+
+
+def _sensor_state(obs):
+    return obs[-24:-20].tolist()  # [has_contact, has_joint] x 2, just before the 20 lidar values
+
+
+def _hold(env, steps):
+    """Hold on for `steps` steps; return the largest distance of a sensor from its anchor and the
+    head's vertical range."""
+    anchors = env.grasping.anchors()
+    assert len(anchors) == 2
+    worst, heights = 0.0, []
+    for _ in range(steps):
+        obs, _, term, _, _ = env.step(_actions(env, 1.0))
+        assert not term and _sensor_state(obs) == [1.0, 1.0, 1.0, 1.0]
+        for sensor, anchor in zip(env.grasping.sensors, anchors):
+            worst = max(worst, (sensor.centre() - anchor).length)
+        heights.append(env.walker.head.position.y)
+    return worst, max(heights) - min(heights)
+
+
+@pytest.mark.parametrize("body", ["climbing_profile_chimpanzee", "climbing_chest_profile_chimpanzee"])
+def test_climbers_start_hanging_from_the_ceiling_and_hold_for_200_steps(body):
+    env = ParkourEnv(body=body)
+    obs, _ = env.reset(seed=0)
+    assert _sensor_state(obs) == [1.0, 1.0, 1.0, 1.0]
+    assert env.walker.head.position.y == pytest.approx(21.73, abs=0.05)  # as measured on the original
+    drift, head_range = _hold(env, 200)
+    assert drift < 0.01 and head_range < 0.1
+
+
+def test_letting_go_acts_in_the_same_step_and_the_climber_falls():
+    env = ParkourEnv(body="climbing_profile_chimpanzee")
+    env.reset(seed=0)
+    y0 = env.walker.head.position.y
+    obs, *_ = env.step(_actions(env, -1.0))
+    assert _sensor_state(obs)[1::2] == [0.0, 0.0] and env.grasping.anchors() == []
+    for _ in range(40):
+        env.step(_actions(env, -1.0))
+    assert env.walker.head.position.y < y0 - 1.0
+
+
+def test_grasping_needs_a_positive_action_and_a_graspable_within_reach():
+    env = ParkourEnv(body="climbing_chest_profile_chimpanzee")
+    env.reset(seed=0)
+    obs, *_ = env.step(_actions(env, -1.0))  # let go: the sensors still overlap the ceiling
+    assert _sensor_state(obs) == [1.0, 0.0, 1.0, 0.0]
+    obs, *_ = env.step(_actions(env, 0.0))  # an action of 0 does not grasp
+    assert _sensor_state(obs) == [1.0, 0.0, 1.0, 0.0]
+    obs, *_ = env.step(_actions(env, 1.0))  # > 0 does, at the sensor's centre
+    assert _sensor_state(obs) == [1.0, 1.0, 1.0, 1.0]
+    for sensor, anchor in zip(env.grasping.sensors, env.grasping.anchors()):
+        assert (sensor.centre() - anchor).length < 0.01
+    for _ in range(30):  # fall away from the ceiling with the hands open
+        obs, *_ = env.step(_actions(env, -1.0))
+    obs, *_ = env.step(_actions(env, 1.0))  # nothing within reach: nothing to hold
+    assert _sensor_state(obs) == [0.0, 0.0, 0.0, 0.0]
+
+
+def test_a_climber_grasps_a_creeper_and_hangs_from_it():
+    env = ParkourEnv(body="climbing_chest_profile_chimpanzee", heights=flat_heights(), task=CREEPERS)
+    env.reset(seed=0)
+    creeper = next(c for c in env.terrain.creepers if c.x0 <= env.grasping.sensors[0].centre().x <= c.x1)
+    # Let go, and move the climber 1.5 m down, so that its hands are inside the creeper only.
+    env.grasping.before_step([-1.0, -1.0])
+    for body in env.walker.bodies.values():
+        body.position = (body.position.x, body.position.y - 1.5)
+        body.velocity, body.angular_velocity = (0.0, 0.0), 0.0
+    obs, _, term, _, _ = env.step(_actions(env, 1.0))
+    assert not term and _sensor_state(obs) == [1.0, 1.0, 1.0, 1.0]
+    for sensor in env.grasping.sensors:
+        assert {s.collision_type for s in sensor.touching} == {COLLTYPE_CREEPER}
+    for ax, ay in env.grasping.anchors():
+        assert creeper.x0 <= ax <= creeper.x1 and creeper.y0 <= ay <= creeper.y1 - 1.0
+    drift, head_range = _hold(env, 200)
+    assert drift < 0.01 and head_range < 0.1
+    y = env.walker.head.position.y
+    for _ in range(40):
+        env.step(_actions(env, -1.0))
+    assert env.walker.head.position.y < y - 1.0
+
+
+def test_the_ground_is_not_graspable():
+    env = ParkourEnv(body="climbing_chest_profile_chimpanzee", heights=flat_heights(gap=7.0))
+    env.reset(seed=0)
+    env.grasping.before_step([-1.0, -1.0])
+    dy = (env.terrain.ground[10] - 0.02) - env.grasping.sensors[0].centre().y  # sensors 2 cm in the ground
+    for body in env.walker.bodies.values():
+        body.position = (body.position.x, body.position.y + dy)
+        body.velocity, body.angular_velocity = (0.0, 0.0), 0.0
+    obs, *_ = env.step(_actions(env, 1.0))
+    assert _sensor_state(obs) == [0.0, 0.0, 0.0, 0.0] and env.grasping.anchors() == []
