@@ -15,7 +15,7 @@ from teacher_service.knowledge import KnowledgeLevel
 from teacher_service.spaces import NAME_PATTERN, TaskSpaceError, resolve_space
 from teacher_service.teachers.registry import TEACHERS
 
-from .model import (_SAFE, ALGOS, LEVELS, STUMP_ENVS, CatalogueError, Experiment, Profile, StudentVariant, _freeze,
+from .model import (_SAFE, ALGOS, LEVELS, ENVS, CatalogueError, Experiment, Profile, StudentVariant, _freeze,
                     _validated_teacher_hp)
 
 try:  # Python 3.11+
@@ -200,8 +200,8 @@ def _validate_structure(exp: Experiment) -> None:
 def _validate_available(exp: Experiment) -> None:
     """Checks for a runnable entry: env, task space and its bounds as teacher_service knows them."""
     where = f"experiment {exp.name!r}"
-    if exp.env not in STUMP_ENVS:
-        raise CatalogueError(f"{where}: unknown env {exp.env!r}; available: {', '.join(STUMP_ENVS)}")
+    if exp.env not in ENVS:
+        raise CatalogueError(f"{where}: unknown env {exp.env!r}; available: {', '.join(ENVS)}")
     try:
         space = resolve_space(exp.space)
     except TaskSpaceError as exc:
@@ -288,7 +288,8 @@ def get_profile(name: str) -> Profile:
 def check_students(experiments: Iterable[Experiment] | None = None) -> None:
     """Deeper checks that import student_service and env_service (torch, pymunk): student
     hyperparameter names, and bodies of the available experiments; raises CatalogueError."""
-    from env_service.bodies import BODIES
+    from env_service.bodies import ENV_BODIES
+    from env_service.test_sets import KNOWN as KNOWN_TEST_SETS
     from student_service.ppo import PPOConfig
     from student_service.sac import SACConfig
 
@@ -313,5 +314,11 @@ def check_students(experiments: Iterable[Experiment] | None = None) -> None:
             for profile in profiles.values():
                 check(s.algo, {**s.hp, **profile.student_hp.get(s.algo, {})},
                       f"experiment {exp.name!r}, {s.label}, profile {profile.name!r}")
-            if exp.available and s.body not in BODIES:
-                raise CatalogueError(f"experiment {exp.name!r}: unknown body {s.body!r}; bodies: {', '.join(BODIES)}")
+            bodies = ENV_BODIES.get(exp.env, ())
+            if exp.available and s.body not in bodies:
+                raise CatalogueError(f"experiment {exp.name!r}: unknown body {s.body!r} for env {exp.env!r}; "
+                                     f"bodies: {', '.join(bodies)}")
+            test_set = s.test_set or exp.test_set
+            if exp.available and not any(name == test_set for name, _ in KNOWN_TEST_SETS):
+                raise CatalogueError(f"experiment {exp.name!r}: unknown test set {test_set!r}; known: "
+                                     f"{', '.join(sorted({n for n, _ in KNOWN_TEST_SETS}))}")

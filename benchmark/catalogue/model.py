@@ -19,7 +19,7 @@ from teacher_service.teachers.registry import TEACHERS
 
 LEVELS = ("none", "low", "high")
 ALGOS = ("sac", "ppo")
-STUMP_ENVS = ("stump_tracks",)
+ENVS = ("stump_tracks", "parkour")  # the envs tma student train runs
 _SAFE = frozenset("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789_.-")
 
 

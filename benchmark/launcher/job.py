@@ -48,6 +48,7 @@ def student_command(spec: dict[str, Any], run_path: Path, options: JobOptions, r
     cmd = [sys.executable, "-m", "tma", "student", "train", "--teacher-curriculum", spec["curriculum_name"],
            "--namespace" if options.namespace else "", options.namespace or "",
            "--env", spec["env"], "--body", spec["body"], "--algo", spec["algo"],
+           "--test-set", spec.get("test_set") or spec["env"],
            "--steps", str(spec["steps"]), "--seed", str(spec["seed"]),
            "--eval-every", str(spec["eval_every"]), "--monitor-every", str(spec["monitor_every"]),
            "--reset-every", str(spec["reset_every"]),

@@ -6,6 +6,7 @@ import copy
 import inspect
 import json
 import re
+from dataclasses import replace
 
 import pytest
 
@@ -88,16 +89,26 @@ def test_every_available_entry_validates(name):
     get_experiment(name).validate()
 
 
-@pytest.mark.parametrize("call", ["validate", "runs"])
-def test_parkour_exists_but_is_not_available(call):
+def test_parkour_is_table_7s_setup():
     exp = get_experiment("parkour")
-    assert exp.available is False and exp.env == "parkour"
-    assert [s.body for s in exp.students] == ["classic_bipedal", "climbing_chimpanzee", "fish"]
-    assert exp.seeds == 16 and exp.seeds * len(exp.students) == 48
-    with pytest.raises(ExperimentUnavailableError, match="Parkour is not available yet"):
-        getattr(exp, call)()
-    with pytest.raises(CatalogueError, match="Parkour is not available yet"):
-        exp.runs(profile="quick", teachers=["random"])
+    assert exp.available is True and exp.env == "parkour" and exp.space == "parkour"
+    exp.validate()
+    assert [(s.body, s.test_set) for s in exp.students] == [
+        ("classic_bipedal", "parkour_walking"), ("climbing_profile_chimpanzee", "parkour_climbing"),
+        ("fish", "parkour_swimming")]
+    assert exp.seeds == 16 and exp.seeds * len(exp.students) == 48 and exp.levels == ("low",)
+    runs = exp.runs(profile="paper", teachers=["random"])
+    assert len(runs) == 48 and {r.env for r in runs} == {"parkour"}
+    assert {(r.body, r.test_set) for r in runs} == {(s.body, s.test_set) for s in exp.students}
+    smoke = exp.runs(profile="smoke", teachers=["alp_gmm"], seeds=1)
+    assert [r.variant for r in smoke] == ["sac-classic_bipedal", "sac-climbing_profile_chimpanzee", "sac-fish"]
+
+
+def test_an_unavailable_experiment_says_why():
+    exp = replace(get_experiment("parkour"), available=False, unavailable_reason="Parkour is resting")
+    for call in (exp.validate, exp.runs):
+        with pytest.raises(ExperimentUnavailableError, match="Parkour is resting"):
+            call()
 
 
 def test_unknown_experiment_and_profile_list_the_known_names():

@@ -140,7 +140,6 @@ def test_ray_backend_runs_a_two_seed_smoke(tmp_path):
 
 def test_user_errors_get_one_line_and_a_non_zero_exit(tmp_path):
     cases = [
-        (["bench", "run", "parkour", "--profile", "smoke"], "Parkour is not available yet"),
         (["bench", "run", "no_such_experiment"], "no_such_experiment"),
         (["bench", "run", "stump_tracks", "--profile", "smoke", "--teachers", "no_such_teacher"],
          "has no teacher 'no_such_teacher'; its teachers: random"),
@@ -218,7 +217,7 @@ def test_bench_list_counts_the_runs_a_launch_would_start():
     rows = {line.split()[0]: line for line in out.stdout.splitlines()}
     # Stump Tracks: 5 + 8 + 8 configurations x 32 seeds, less Random at two of its three levels
     assert f"{(5 + 8 + 8 - 2) * 32} runs, 12.2G env steps" in rows["stump_tracks"]
-    assert "Parkour is not available yet" in rows["parkour"]
+    assert f"{(7 + 1) * 3 * 16} runs" in rows["parkour"]  # 8 teachers at low EK x 3 bodies x 16 seeds
 
 
 def test_seeds_take_a_count_a_range_or_a_list():

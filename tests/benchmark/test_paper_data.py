@@ -65,7 +65,7 @@ def test_layout_of_each_table(cells):
     assert {c.teacher for c in cells if c.table == "4"} == {"random", "alp_gmm", "covar_gmm", "riac", "spdl"}
     assert {c.teacher for c in cells if c.table in ("5", "6", "7")} == set(TEACHERS)
     assert [c.variant for c in cells if c.table == "7" and c.teacher == "random"] == [
-        "sac-classic_bipedal", "sac-fish", "sac-climbing_chimpanzee", None]
+        "sac-classic_bipedal", "sac-fish", "sac-climbing_profile_chimpanzee", None]
 
 
 def test_spot_values_from_every_table(cells):
@@ -83,7 +83,7 @@ def test_spot_values_from_every_table(cells):
     assert (c.mean, c.std) == (27.25, 10.7)
     c = cell(cells, "7", "alp_gmm", "parkour")
     assert (c.mean, c.std) == (26.4, 25.7)
-    c = cell(cells, "7", "spdl", "parkour", variant="sac-climbing_chimpanzee")
+    c = cell(cells, "7", "spdl", "parkour", variant="sac-climbing_profile_chimpanzee")
     assert (c.mean, c.std) == (1.0, 3.4)
 
 
