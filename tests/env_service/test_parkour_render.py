@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 from PIL import Image
 
 from env_service.parkour.env import ParkourEnv
@@ -74,3 +75,15 @@ def test_perf_env_steps_for_parkour_prints_one_json_object_last():
     assert result["per_body"]["climbing_profile_chimpanzee"]["obs"] == 54
     fish = result["per_body"]["fish"]
     assert fish["kind"] == "swimmer" and fish["obs"] == 38 and fish["wet"]["steps_per_s"] > 0
+
+
+def test_the_test_set_figure_draws_one_task_of_each_set(tmp_path):
+    from benchmark.parkour_terrains import draw_test_sets
+
+    result = draw_test_sets(out=tmp_path / "sets.png")
+    tasks = result["tasks"]
+    assert set(tasks) == {"parkour_walking", "parkour_swimming", "parkour_climbing"}
+    assert tasks["parkour_swimming"]["water_y"] == pytest.approx(tasks["parkour_swimming"]["ceiling_max"])
+    assert tasks["parkour_walking"]["task"]["terrain_cppn_scale"] == 20.0
+    with Image.open(tmp_path / "sets.png") as img:
+        assert img.size[0] > 600
