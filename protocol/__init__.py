@@ -12,7 +12,7 @@ __all__ = [
     "PROTOCOL_VERSION", "DEFAULT_ENDPOINT", "Keys", "SessionOptions", "Task", "TeacherClient", "open_session",
     "session_config", "ErrorCode", "TeacherError", "BadRequest", "VersionMismatch", "UnknownCurriculum",
     "CurriculumExists", "UnknownTeacher", "InvalidConfig", "UnknownTask", "InternalError", "TeacherUnavailable",
-    "TeacherWrapper", "TeacherVectorEnv",
+    "TeacherWrapper", "TeacherVectorEnv", "TeacherEnvFactory",
     "BoxSpec", "EnvSpec", "DEFAULT_ENV_ENDPOINT", "RemoteEnv", "RemoteVectorEnv", "EnvUnavailable", "EnvWorkerDied",
 ]
 _REMOTE_ENV_NAMES = ("DEFAULT_ENV_ENDPOINT", "RemoteEnv", "RemoteVectorEnv", "EnvUnavailable", "EnvWorkerDied")
@@ -20,7 +20,7 @@ _REMOTE_ENV_NAMES = ("DEFAULT_ENV_ENDPOINT", "RemoteEnv", "RemoteVectorEnv", "En
 
 def __getattr__(name: str):
     # The gymnasium adapters load on first use, so the protocol package does not need gymnasium.
-    if name in ("TeacherWrapper", "TeacherVectorEnv"):
+    if name in ("TeacherWrapper", "TeacherVectorEnv", "TeacherEnvFactory"):
         from . import gym as _gym
         return getattr(_gym, name)
     if name in _REMOTE_ENV_NAMES:  # also lazy: remote_env builds gymnasium spaces when gymnasium exists

@@ -17,6 +17,12 @@ acknowledged or ``retry_deadline`` passes; the daemon treats a re-sent request i
 report is counted exactly once and a re-sent sample returns the same tasks.  Reports are buffered
 up to ``report_batch_size`` and sent as one batch (``flush()`` sends what is buffered; closing the
 client flushes).  Error replies raise the matching :mod:`protocol.errors` exception.
+
+A task whose episode will never be reported (cut by an early reset or the end of training) should
+be released, ``teacher.release_task(task)``, so that it does not stay pending at the daemon; releases
+are buffered and sent with the reports.  Closing the client releases the tasks it prefetched and
+never handed out.  A task left pending (a crashed process) expires once the curriculum holds more
+than the daemon's ``--max-pending`` pending tasks, oldest first.
 """
 
 from __future__ import annotations
@@ -32,9 +38,9 @@ import zenoh
 
 from .errors import ErrorCode, InternalError, TeacherError, TeacherUnavailable, UnknownTask, error_for
 from .keys import Keys, check_name
-from .messages import (MAX_BATCH, ControlRequest, CreateSpec, EpisodeReport, ErrorReply, ReportReply, ReportRequest,
-                       SampleReply, SampleRequest, StepBatch, StepRecord, ValueReply, ValueRequest, decode_reply,
-                       encode_info_request, unpack)
+from .messages import (MAX_BATCH, ControlRequest, CreateSpec, EpisodeReport, ErrorReply, ReleaseReply,
+                       ReleaseRequest, ReportReply, ReportRequest, SampleReply, SampleRequest, StepBatch, StepRecord,
+                       ValueReply, ValueRequest, decode_reply, encode_info_request, unpack)
 from .session import DEFAULT_ENDPOINT, SessionOptions, open_session
 from .task import Task
 
@@ -45,8 +51,9 @@ class BufferedTeacher:
     """Sampling, prefetch and report buffering shared by the remote client and in-process teachers.
 
     Subclasses provide the transport: ``_send_sample(seq, n)`` returning ``[(task_id, params)]``,
-    ``_send_report(seq, reports)``, and ``_space_names()``.  Keeping this logic in one place means a
-    remote and an in-process teacher see exactly the same sequence of events for the same calls.
+    ``_send_report(seq, reports)``, ``_send_release(task_ids)`` and ``_space_names()``.  Keeping this
+    logic in one place means a remote and an in-process teacher see exactly the same sequence of
+    events for the same calls.
     """
 
     def __init__(self, client_id: str, report_batch_size: int = 1, prefetch: int = 0):
@@ -60,6 +67,7 @@ class BufferedTeacher:
         self._sample_seq = 0
         self._report_seq = 0
         self._buffer: list[EpisodeReport] = []
+        self._releases: list[int] = []  # task ids to release, sent with the next flush
         self._outstanding: set[int] = set()
         self._prefetched: deque[Task] = deque()
 
@@ -67,6 +75,9 @@ class BufferedTeacher:
         raise NotImplementedError
 
     def _send_report(self, seq: int, reports: list[EpisodeReport]) -> None:
+        raise NotImplementedError
+
+    def _send_release(self, task_ids: list[int]) -> int:
         raise NotImplementedError
 
     def _space_names(self) -> tuple[str, ...]:
@@ -116,15 +127,51 @@ class BufferedTeacher:
         self._buffer.append(EpisodeReport(task_id, episodic_return,
                                           None if success is None else bool(success),
                                           None if length is None else int(length)))
-        if len(self._buffer) >= self.report_batch_size:
+        if len(self._buffer) + len(self._releases) >= self.report_batch_size:
             self.flush()
 
+    def release_task(self, task: Task | int) -> None:
+        """Give back a task this client will never report (its episode was cut short), so that it does
+        not stay pending at the teacher.  The teacher learns nothing from it.  Buffered with the
+        reports: sent when ``report_batch_size`` reports and releases are waiting, or at ``flush()``."""
+        task_id = task.id if isinstance(task, Task) else int(task)
+        if isinstance(task, Task) and task_id not in self._outstanding:
+            raise UnknownTask(f"task {task_id} is not awaiting a report from this client "
+                              "(already reported or released, or sampled by another client)")
+        self._outstanding.discard(task_id)
+        if task_id not in self._releases:
+            self._releases.append(task_id)
+        if len(self._buffer) + len(self._releases) >= self.report_batch_size:
+            self.flush()
+
+    def release_prefetched(self) -> int:
+        """Release the prefetched tasks never handed out (closing does this); returns how many."""
+        tasks = list(self._prefetched)
+        self._prefetched.clear()
+        for task in tasks:
+            self._outstanding.discard(task.id)
+            self._releases.append(task.id)
+        return len(tasks)
+
     def flush(self) -> None:
-        """Send buffered reports and wait for the acknowledgement (re-sending until it comes).
+        """Send buffered reports, then buffered releases, and wait for the acknowledgement (re-sending
+        until it comes).
 
         A batch the teacher rejects (e.g. UNKNOWN_TASK) is dropped from the buffer and attached to
         the raised exception as ``exc.reports``; an unavailable daemon keeps it buffered.
         """
+        self._flush_reports()
+        while self._releases:
+            batch = self._releases[:MAX_BATCH]
+            try:
+                self._send_release(batch)
+            except TeacherError as exc:
+                if not isinstance(exc, TeacherUnavailable):
+                    del self._releases[:len(batch)]
+                raise
+            del self._releases[:len(batch)]
+
+    def _flush_reports(self) -> None:
         while self._buffer:
             batch = self._buffer[:MAX_BATCH]
             try:
@@ -142,6 +189,10 @@ class BufferedTeacher:
     @property
     def buffered_reports(self) -> int:
         return len(self._buffer)
+
+    @property
+    def buffered_releases(self) -> int:
+        return len(self._releases)
 
 
 class TeacherClient(BufferedTeacher):
@@ -185,10 +236,13 @@ class TeacherClient(BufferedTeacher):
         return self
 
     def close(self, flush: bool = True) -> None:
-        """Flush buffered reports (unless ``flush=False``) and close the session if we opened it."""
+        """Release the prefetched tasks never handed out and flush buffered reports and releases (unless
+        ``flush=False``), then close the session if we opened it."""
         try:
-            if flush and self._session is not None and self._buffer:
-                self.flush()
+            if flush and self._session is not None:
+                self.release_prefetched()
+                if self._buffer or self._releases:
+                    self.flush()
         finally:
             for handle in [*self._subscribers, *self._queriers.values(), self._step_publisher]:
                 if handle is not None:
@@ -322,6 +376,10 @@ class TeacherClient(BufferedTeacher):
     def _send_report(self, seq: int, reports: list[EpisodeReport]) -> None:
         payload = ReportRequest(self.client_id, seq, reports).encode()
         ReportReply.decode(self._request(self.keys.teacher(self.curriculum, "report"), payload))
+
+    def _send_release(self, task_ids: list[int]) -> int:
+        payload = ReleaseRequest(self.client_id, task_ids).encode()
+        return ReleaseReply.decode(self._request(self.keys.teacher(self.curriculum, "release"), payload)).released
 
     def _require_session(self) -> zenoh.Session:
         if self._session is None:

@@ -3,7 +3,8 @@
     python -m protocol.conformance --connect tcp/127.0.0.1:7447 [--namespace NS]
 
 It creates its own uniquely named curricula (and deletes them at the end), then checks round
-trips, task-id accounting, idempotent re-sends, atomic batches, isolation between curricula, every
+trips, task-id accounting, idempotent re-sends, atomic batches, isolation between curricula, the
+release of abandoned tasks, every
 error code a client can provoke, version mismatches, and that after every bad message the daemon
 still answers and no curriculum changed.  One line per check, then ``N passed, N failed``; the exit
 code is non-zero if any check failed.  Only this package's own message types are used, plus raw
@@ -25,8 +26,8 @@ import msgpack
 
 from .errors import ErrorCode
 from .keys import PROTOCOL_VERSION, Keys
-from .messages import (ControlRequest, CreateSpec, EpisodeReport, ErrorReply, ReportReply, ReportRequest,
-                       SampleReply, SampleRequest, encode_info_request, unpack)
+from .messages import (ControlRequest, CreateSpec, EpisodeReport, ErrorReply, ReleaseReply, ReleaseRequest,
+                       ReportReply, ReportRequest, SampleReply, SampleRequest, encode_info_request, unpack)
 from .session import DEFAULT_ENDPOINT, SessionOptions, open_session
 
 SPACE = {"name": "conformance", "dims": [{"name": "a", "low": -1.0, "high": 1.0},
@@ -159,6 +160,7 @@ class Conformance:
         self.check("task_id_accounting", self.accounting)
         self.check("report_batch_is_atomic", self.atomic_batch)
         self.check("curricula_are_isolated", self.isolation)
+        self.check("release_frees_a_pending_task", self.release)
         self.error_checks()
         self.check("monitor_stream", self.monitor)
         self.check("delete_leaves_others_untouched", self.delete)
@@ -261,6 +263,22 @@ class Conformance:
                         ErrorCode.UNKNOWN_TASK)
         return "other curriculum unchanged"
 
+    def release(self) -> str:
+        tasks = self.sample(self.main, 2)
+        before = self.wire.stats(self.main)
+        payload = ReleaseRequest(self.client, [tasks[0].task_id]).encode()
+        reply = ReleaseReply.decode(_raw(self.wire.ok(self.main, "release", payload)))
+        expect(reply.released == 1, f"release reply {reply}")
+        stats = self.wire.stats(self.main)
+        expect(stats["pending"] == before["pending"] - 1 and stats["episodes"] == before["episodes"],
+               f"stats after a release: {stats} (before: {before})")
+        digest = self.wire.digest(self.main)
+        again = ReleaseReply.decode(_raw(self.wire.ok(self.main, "release", payload)))
+        expect(again.released == 0 and self.wire.digest(self.main) == digest, "a re-sent release changed the state")
+        self.bad_input_inline(self.main, [EpisodeReport(tasks[0].task_id, 1.0)], "released task")
+        self.report(self.main, [EpisodeReport(tasks[1].task_id, 1.0)])
+        return "released once, a re-send changed nothing, a report of it is UNKNOWN_TASK"
+
     def error_checks(self) -> None:
         c, m = self.client, self.main
         v = PROTOCOL_VERSION
@@ -305,6 +323,9 @@ class Conformance:
              ControlRequest("create", CreateSpec("adr", SPACE, "none")).encode(), ErrorCode.INVALID_CONFIG),
             ("unknown_task", m, "report", ReportRequest(c, 10**6, [EpisodeReport(10**12, 0.0)]).encode(),
              ErrorCode.UNKNOWN_TASK),
+            ("unknown_task_release", m, "release", ReleaseRequest(c, [10**12]).encode(), ErrorCode.UNKNOWN_TASK),
+            ("bad_request_release_repeats_a_task", m, "release", _raw({"v": v, "client": c, "task_ids": [0, 0]}),
+             ErrorCode.BAD_REQUEST),
         ]
         for name, curriculum, op, payload, code in cases:
             self.bad_input(name, curriculum, op, payload, code)

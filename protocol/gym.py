@@ -16,7 +16,8 @@
 * When a step terminates or truncates the episode it reports the episode to the teacher: the sum
   of the raw rewards, ``info["success"]`` when the env provides it (else the daemon's rule: return
   > 230) and the length. ``info`` of that step gains ``teacher_task_id`` and ``teacher_return``.
-* An episode abandoned by an early ``reset`` is not reported (its task stays pending at the daemon).
+* An episode cut short, by a ``reset`` before it ended or by ``close``, is not reported: its task is
+  released (``client.release_task``), so that it does not stay pending at the daemon.
 * ``client`` is a ``protocol.TeacherClient`` or an in-process object with the same methods
   (``teacher_service.local.LocalTeacher``). A client is not thread-safe: share one only between
   envs stepped in one thread (``TeacherVectorEnv``, Stable-Baselines3's ``DummyVecEnv``).
@@ -24,21 +25,45 @@
 ``TeacherVectorEnv`` is the vectorised variant: a gymnasium ``SyncVectorEnv`` of wrapped envs that
 share one client; each sub-env gets its own task at each of its (auto)resets. With
 Stable-Baselines3, build ``DummyVecEnv([lambda: TeacherWrapper(make_env(), client)] * n)`` instead.
+
+Envs stepped in worker processes (gymnasium's ``AsyncVectorEnv``, Stable-Baselines3's
+``SubprocVecEnv``, CleanRL's scripts) cannot share a client: a zenoh session does not cross a
+process boundary. ``TeacherWrapper.factory(env_fn, curriculum, connect=..., **client_kwargs)`` returns
+a picklable thunk (:class:`TeacherEnvFactory`) that, called in the worker, opens a client of its own
+(a fresh, unique client id each call), builds ``env_fn()`` and wraps it; closing the env releases the
+task of the episode in progress, flushes and closes that client::
+
+    env_fn = functools.partial(gymnasium.make, "env_service:tma/StumpTracks-v0", body="classic_bipedal")
+    thunk = TeacherWrapper.factory(env_fn, "my-run", connect="tcp/127.0.0.1:7447")
+    envs = gymnasium.vector.AsyncVectorEnv([thunk] * 4, context="spawn")
+
+``env_fn`` and every keyword must be picklable (a module-level function, a ``functools.partial`` of
+one; ``"module:env-id"`` makes ``gymnasium.make`` import the module that registers the env). Start the
+workers with the ``spawn`` method (``context="spawn"``, ``start_method="spawn"``): a process forked
+after zenoh opened a session hangs. The curriculum must exist (create it from the main process).
 """
 
 from __future__ import annotations
 
+import logging
+import os
+import uuid
 from typing import Any, Callable, Sequence
 
 import gymnasium
 
+from .keys import check_name
 from .task import Task
+
+log = logging.getLogger("tma.gym")
 
 TASK_VIA = ("auto", "set_task", "options")
 
 
 class TeacherWrapper(gymnasium.Wrapper):
-    def __init__(self, env: gymnasium.Env, client: Any, *, task_via: str = "auto"):
+    """``owns_client``: closing the env also closes the client (after releasing the current task)."""
+
+    def __init__(self, env: gymnasium.Env, client: Any, *, task_via: str = "auto", owns_client: bool = False):
         super().__init__(env)
         if task_via not in TASK_VIA:
             raise ValueError(f"task_via must be one of {TASK_VIA}, got {task_via!r}")
@@ -47,12 +72,22 @@ class TeacherWrapper(gymnasium.Wrapper):
         self.client = client
         self.task_via = task_via
         self.task: Task | None = None
+        self.owns_client = owns_client
         self.episodes_reported = 0
+        self.episodes_released = 0
         self._return = 0.0
         self._length = 0
         self._running = False
+        self._closed = False
+
+    @classmethod
+    def factory(cls, env_fn: Callable[[], gymnasium.Env], curriculum: str, **kwargs: Any) -> "TeacherEnvFactory":
+        """A picklable thunk for worker processes; see :class:`TeacherEnvFactory` for the arguments."""
+        return TeacherEnvFactory(env_fn, curriculum, **kwargs)
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        if self._running:
+            self._release_current()
         self.task = self.client.sample_task()
         options = dict(options or {})
         if self.task_via == "set_task":
@@ -76,6 +111,93 @@ class TeacherWrapper(gymnasium.Wrapper):
             self.episodes_reported += 1
             info = {**info, "teacher_task_id": self.task.id, "teacher_return": self._return}
         return obs, reward, terminated, truncated, info
+
+    def close(self) -> None:
+        """Release the task of an episode in progress; with ``owns_client``, flush and close the client."""
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            if self._running:
+                self._release_current()
+        except Exception as exc:  # a closed or unreachable client: the daemon's cap expires the task
+            log.warning("could not release task %s on close: %s", getattr(self.task, "id", None), exc)
+        finally:
+            try:
+                if self.owns_client:
+                    self.client.close()
+            finally:
+                super().close()
+
+    def _release_current(self) -> None:
+        self._running = False
+        release = getattr(self.client, "release_task", None)
+        if callable(release) and self.task is not None:
+            release(self.task)
+            self.episodes_released += 1
+
+
+class TeacherEnvFactory:
+    """A picklable env thunk for worker processes: each call builds ``env_fn()`` wrapped in a
+    :class:`TeacherWrapper` with a client of its own, which the env's ``close`` flushes and closes.
+
+    ``curriculum``: an existing curriculum. ``connect`` / ``namespace``: where its daemon is.
+    ``client_prefix``: client ids are ``<prefix>-<pid>-<random>``, unique per call, so a worker that
+    is restarted never reuses the id (and sequence numbers) of its predecessor, whose reports the
+    daemon would take for re-sends. ``ready_timeout``: seconds to wait for a daemon (0: do not wait).
+    ``task_via``: as for :class:`TeacherWrapper`. ``wrap``: applied to the :class:`TeacherWrapper` in
+    the worker (e.g. CleanRL's normalisation wrappers), so the teacher still sees the raw env's
+    returns. Other keywords go to ``protocol.TeacherClient``
+    (``report_batch_size``, ``prefetch``, ``retry_deadline``, ``session_options``, ...).
+    Everything must be picklable, ``env_fn`` included.
+    """
+
+    def __init__(self, env_fn: Callable[[], gymnasium.Env], curriculum: str, *,
+                 connect: str | Sequence[str] | None = None, namespace: str | None = None,
+                 client_prefix: str = "env", ready_timeout: float = 30.0, task_via: str = "auto",
+                 wrap: Callable[[gymnasium.Env], gymnasium.Env] | None = None, **client_kwargs: Any):
+        if not callable(env_fn) or (wrap is not None and not callable(wrap)):
+            raise TypeError(f"env_fn and wrap must be callable, got {type(env_fn).__name__}, {type(wrap).__name__}")
+        if task_via not in TASK_VIA:
+            raise ValueError(f"task_via must be one of {TASK_VIA}, got {task_via!r}")
+        if "client_id" in client_kwargs or "session" in client_kwargs:
+            raise ValueError("client_id and session cannot be shared between workers: use client_prefix")
+        self.env_fn = env_fn
+        self.curriculum = check_name(curriculum, "curriculum name")
+        self.client_prefix = check_name(client_prefix, "client prefix")[:40]
+        self.connect = connect
+        self.namespace = namespace
+        self.ready_timeout = ready_timeout
+        self.task_via = task_via
+        self.wrap = wrap
+        self.client_kwargs = client_kwargs
+
+    def __call__(self) -> gymnasium.Env:
+        from .client import TeacherClient  # zenoh is imported in the worker, not when pickling
+
+        kwargs = dict(self.client_kwargs)
+        if self.connect is not None:
+            kwargs["connect"] = self.connect
+        client = TeacherClient(self.curriculum, namespace=self.namespace,
+                               client_id=f"{self.client_prefix}-{os.getpid()}-{uuid.uuid4().hex[:10]}", **kwargs)
+        client.open()
+        try:
+            if self.ready_timeout > 0:
+                client.wait_until_ready(self.ready_timeout)
+            env = TeacherWrapper(self.env_fn(), client, task_via=self.task_via, owns_client=True)
+        except BaseException:
+            client.close(flush=False)
+            raise
+        if self.wrap is None:
+            return env
+        try:
+            return self.wrap(env)
+        except BaseException:
+            env.close()
+            raise
+
+    def __repr__(self) -> str:
+        return f"TeacherEnvFactory({self.env_fn!r}, {self.curriculum!r}, connect={self.connect!r})"
 
 
 class TeacherVectorEnv(gymnasium.vector.SyncVectorEnv):
@@ -103,4 +225,4 @@ def _find_attr(env: gymnasium.Env, name: str) -> Any:
         return None
 
 
-__all__ = ["TeacherWrapper", "TeacherVectorEnv"]
+__all__ = ["TeacherWrapper", "TeacherVectorEnv", "TeacherEnvFactory"]

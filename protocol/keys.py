@@ -6,6 +6,7 @@ Layout (``<root>`` defaults to ``tma``; zenoh's own ``namespace`` option may pre
     <root>/v1/teacher/<curriculum>/control     queryable: create / describe / stats / delete / snapshot
     <root>/v1/teacher/<curriculum>/sample      queryable: a batch of tasks
     <root>/v1/teacher/<curriculum>/report      queryable: a batch of episode reports, acknowledged
+    <root>/v1/teacher/<curriculum>/release     queryable: tasks a client will never report (abandoned episodes)
     <root>/v1/teacher/<curriculum>/step        put: batched per-step records
     <root>/v1/teacher/<curriculum>/monitor     publication: stats and non-exploratory samples
     <root>/v1/student/<client>/value           queryable a student declares: value estimates (SPDL)
@@ -23,7 +24,7 @@ PROTOCOL_VERSION = 1
 DEFAULT_ROOT = "tma"
 NAME_RE = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.\-]{0,63}$")
 
-TEACHER_OPS = ("control", "sample", "report", "step", "monitor")
+TEACHER_OPS = ("control", "sample", "report", "release", "step", "monitor")
 STUDENT_OPS = ("value",)
 
 

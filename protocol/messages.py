@@ -374,6 +374,41 @@ class ReportReply:
 
 
 @dataclass(frozen=True)
+class ReleaseRequest:
+    """Tasks ``client`` sampled and will never report (an episode cut short: an early reset, the end
+    of training, a closed env).  Releasing is idempotent: a task no longer pending (already reported,
+    released or expired) is skipped, so a re-sent request changes nothing."""
+
+    client: str
+    task_ids: list[int]
+
+    def encode(self) -> bytes:
+        return pack({"v": PROTOCOL_VERSION, "client": self.client, "task_ids": list(self.task_ids)})
+
+    @classmethod
+    def decode(cls, data: bytes) -> "ReleaseRequest":
+        f = _fields(unpack(data), "release", {"client": _name, "task_ids": _list(_int(), 1, MAX_BATCH)})
+        if len(set(f["task_ids"])) != len(f["task_ids"]):
+            raise BadRequest("release: the same task_id is named twice")
+        return cls(f["client"], f["task_ids"])
+
+
+@dataclass(frozen=True)
+class ReleaseReply:
+    """``released``: how many of the named tasks were pending and are released now."""
+
+    released: int
+
+    def encode(self) -> bytes:
+        return pack({"v": PROTOCOL_VERSION, "released": self.released})
+
+    @classmethod
+    def decode(cls, data: bytes) -> "ReleaseReply":
+        f = _fields(unpack(data), "release_reply", {"released": _int(0, MAX_BATCH)})
+        return cls(f["released"])
+
+
+@dataclass(frozen=True)
 class StepRecord:
     """One student step.  ``obs`` is optional: the observation the step's action was taken in (so
     the first record of an episode carries its initial state, which SPDL asks value estimates for)."""

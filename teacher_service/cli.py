@@ -44,6 +44,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     serve.add_argument("--fit-workers", type=int, default=1,
                        help="processes for teachers' model fits, off the request path (0: fit inline)")
     serve.add_argument("--monitor-interval", type=float, default=5.0, help="seconds between monitor messages")
+    serve.add_argument("--max-pending", type=int, default=10_000,
+                       help="pending (sampled, unreported) tasks per curriculum; beyond, the oldest expire")
     serve.add_argument("--curriculum", default=None, help="create this curriculum at start (if absent)")
     serve.add_argument("--teacher", default="random", help="teacher of --curriculum")
     serve.add_argument("--space", default="stump_tracks", help="task space of --curriculum (built-in name or JSON)")
@@ -127,7 +129,8 @@ def cmd_serve(args: argparse.Namespace) -> int:
                                  namespace=args.namespace)
         daemon = TeacherDaemon(options, None if args.ephemeral else args.state_dir, daemon_id=args.daemon_id,
                                fsync=args.fsync, snapshot_every=args.snapshot_every,
-                               monitor_interval_s=args.monitor_interval, fit_workers=args.fit_workers)
+                               monitor_interval_s=args.monitor_interval, fit_workers=args.fit_workers,
+                               max_pending=args.max_pending)
     except ValueError as exc:
         print(f"tma teacher serve: {exc}", file=sys.stderr)
         return 2

@@ -6,7 +6,10 @@ it in-process.  It owns:
 * the teacher, built from a :class:`protocol.messages.CreateSpec` (validated: unknown teacher,
   bad hyperparameters, bad space or expert-knowledge level raise :class:`CurriculumConfigError`);
 * reward scaling and the rugged transform between the teacher's task and the env's parameters;
-* task ids: every sampled task gets the next id and waits in ``pending`` until its report comes;
+* task ids: every sampled task gets the next id and waits in ``pending`` until its report comes,
+  or until it is released (the client will never report it: an episode cut short) or expired (the
+  daemon caps the pending tasks; the oldest go first). Released and expired tasks never reach the
+  teacher: they only leave ``pending``, and a later report of one is UNKNOWN_TASK;
 * idempotency: a repeated sample request (same client and seq as that client's last one) returns
   the same tasks; a repeated report batch (a (client, seq) already applied) is acknowledged again
   without being applied twice.
@@ -97,6 +100,8 @@ class Curriculum:
         self.steps = 0
         self.step_records = 0
         self.successes = 0
+        self.released = 0  # tasks released by their client (never to be reported)
+        self.expired = 0  # tasks expired by the daemon's cap on pending tasks
         self.recent_returns: deque[float] = deque(maxlen=RECENT_WINDOW)
         # The latest applied reports, for the monitor stream. A window for dashboards, not part of the
         # state (snapshots and digests leave it out): a restored curriculum starts it afresh.
@@ -122,9 +127,35 @@ class Curriculum:
         for report in reports:
             if report.task_id not in self.pending:
                 if report.task_id < self.next_task_id:
-                    raise UnknownTaskError(f"task {report.task_id} of curriculum {self.name!r} was already reported")
+                    raise UnknownTaskError(f"task {report.task_id} of curriculum {self.name!r} was already reported, "
+                                           "released or expired")
                 raise UnknownTaskError(f"task {report.task_id} was never sampled from curriculum {self.name!r}")
         return {"op": "report", "client": client, "seq": seq, "reports": [r.to_wire() for r in reports]}
+
+    def release_event(self, client: str, task_ids: Sequence[int]) -> dict[str, Any] | None:
+        """For a release request: the event releasing the named tasks that are still pending, or None
+        when none is (a re-sent release, or tasks already reported or expired: nothing to apply).
+        Raises UnknownTaskError, changing nothing, if an id was never sampled."""
+        for task_id in task_ids:
+            if task_id >= self.next_task_id:
+                raise UnknownTaskError(f"task {task_id} was never sampled from curriculum {self.name!r}")
+        pending = [int(t) for t in task_ids if t in self.pending]
+        return {"op": "release", "client": client, "task_ids": pending} if pending else None
+
+    def expire_event(self, max_pending: int, keep: Sequence[int] = ()) -> dict[str, Any] | None:
+        """The event expiring the oldest pending tasks beyond ``max_pending`` (never one of ``keep``,
+        the tasks just sampled), or None when there are not that many."""
+        excess = len(self.pending) - max_pending
+        if excess <= 0:
+            return None
+        keep = set(keep)
+        expired: list[int] = []
+        for task_id in self.pending:  # insertion order: oldest first
+            if len(expired) >= excess:
+                break
+            if task_id not in keep:
+                expired.append(task_id)
+        return {"op": "expire", "task_ids": expired} if expired else None
 
     def apply(self, event: Mapping[str, Any]) -> Any:
         """Apply one logged event; returns the sampled tasks for a sample event."""
@@ -139,6 +170,14 @@ class Curriculum:
             self.step_records += len(event["records"])
             if self.teacher.needs_steps:
                 self.teacher.step_update(event["records"])
+            return None
+        if kind in ("release", "expire"):
+            for task_id in event["task_ids"]:
+                del self.pending[task_id]
+            if kind == "release":
+                self.released += len(event["task_ids"])
+            else:
+                self.expired += len(event["task_ids"])
             return None
         if kind == "values":
             self.teacher.value_update(event["update"], event["values"], event.get("client"))
@@ -215,6 +254,8 @@ class Curriculum:
             "episodes": self.episodes,
             "samples": self.samples,
             "pending": len(self.pending),
+            "released": self.released,
+            "expired": self.expired,
             "successes": self.successes,
             "steps": self.steps,
             "step_records": self.step_records,
@@ -255,6 +296,7 @@ class Curriculum:
             "counters": [self.events_applied, self.episodes, self.samples, self.steps, self.step_records,
                          self.successes],
             "recent_returns": list(self.recent_returns),
+            "abandoned": [self.released, self.expired],
         }
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
@@ -269,6 +311,7 @@ class Curriculum:
         (self.events_applied, self.episodes, self.samples, self.steps, self.step_records,
          self.successes) = (int(v) for v in state["counters"])
         self.recent_returns = deque((float(v) for v in state["recent_returns"]), maxlen=RECENT_WINDOW)
+        self.released, self.expired = (int(v) for v in state.get("abandoned", (0, 0)))  # older snapshots: none
         self.recent_reports.clear()
 
     def digest(self) -> str:

@@ -5,6 +5,10 @@ validates the message, checks it against the curriculum (nothing changes on a ba
 the event to the curriculum's append-only log, applies it, and only then replies.  On start it
 restores every curriculum of its state directory from the latest snapshot plus the log after it.
 
+Tasks never reported leave ``pending`` by events too: a client's ``release`` of tasks whose
+episodes it cut short, and, after a sample leaves more than ``max_pending`` tasks pending (a crashed
+client's tasks), an ``expire`` event for the oldest.  Both are logged, so a replay needs no policy.
+
 Concurrency: zenoh may call handlers from several threads; one lock serialises every state change,
 so events are applied in exactly the order they are logged. A report that would make its teacher
 wait for a deferred result (a model fit or training step still running in the fit worker) is held
@@ -36,9 +40,9 @@ import zenoh
 from protocol.errors import (BadRequest, CurriculumExists, ErrorCode, InternalError, InvalidConfig, TeacherError,
                              UnknownCurriculum, UnknownTask, UnknownTeacher)
 from protocol.keys import Keys, check_name
-from protocol.messages import (MAX_BATCH, ControlRequest, CreateSpec, ErrorReply, MonitorMessage, ReportReply,
-                               ReportRequest, SampleReply, SampleRequest, StepBatch, ValueReply, ValueRequest,
-                               WireTask, decode_info_request, encode_reply)
+from protocol.messages import (MAX_BATCH, ControlRequest, CreateSpec, ErrorReply, MonitorMessage, ReleaseReply,
+                               ReleaseRequest, ReportReply, ReportRequest, SampleReply, SampleRequest, StepBatch,
+                               ValueReply, ValueRequest, WireTask, decode_info_request, encode_reply)
 from protocol.session import SessionOptions, open_session
 
 from .curriculum import Curriculum, CurriculumConfigError, UnknownTaskError
@@ -51,6 +55,7 @@ MAX_VALUE_CLIENTS = 4  # students asked in turn for one value request
 VALUE_FLOATS_PER_QUERY = 200_000  # keeps a value query well under the payload limit
 FIT_WORKER_NICENESS = 5
 CLIENT_ACTIVE_S = 10.0  # a client counts as active in monitor messages this long after its last request
+DEFAULT_MAX_PENDING = 10_000  # pending (sampled, unreported) tasks per curriculum; beyond, the oldest expire
 
 log = logging.getLogger("tma.teacher.daemon")
 
@@ -97,6 +102,7 @@ class TeacherDaemon:
         monitor_samples: int = 10,
         fit_workers: int = 1,
         value_timeout_s: float = 2.0,
+        max_pending: int = DEFAULT_MAX_PENDING,
     ):
         self.options = session
         self.keys = Keys(root)
@@ -106,6 +112,11 @@ class TeacherDaemon:
         self.snapshot_interval_s = snapshot_interval_s
         self.monitor_interval_s = monitor_interval_s
         self.monitor_samples = monitor_samples
+        if max_pending < 1:
+            raise ValueError(f"max_pending must be >= 1, got {max_pending}")
+        # Tasks whose episodes were abandoned without a release (a crashed worker) would otherwise stay
+        # pending forever: past this many pending tasks the oldest expire, by a logged "expire" event.
+        self.max_pending = max_pending
         self.curricula: dict[str, _Hosted] = {}
         self.faulted_on_restore: dict[str, str] = {}
         self.bad_step_batches = 0
@@ -143,6 +154,7 @@ class TeacherDaemon:
             s.declare_queryable(k.teacher_any("control"), self._guard(self._on_control)),
             s.declare_queryable(k.teacher_any("sample"), self._guard(self._on_sample)),
             s.declare_queryable(k.teacher_any("report"), self._guard(self._on_report, pass_query=True)),
+            s.declare_queryable(k.teacher_any("release"), self._guard(self._on_release)),
             s.declare_queryable(k.daemon_info(self.daemon_id), self._guard(self._on_info)),
             s.declare_subscriber(k.teacher_any("step"), self._on_steps),
         ]
@@ -277,6 +289,14 @@ class TeacherDaemon:
             tasks, event = hosted.curriculum.sample_event(request.client, request.seq, request.n)
             if event is not None:
                 tasks = hosted.record(event)
+                expire = hosted.curriculum.expire_event(self.max_pending, [tid for tid, _ in tasks])
+                if expire is not None:
+                    first = hosted.curriculum.expired == 0
+                    hosted.record(expire)
+                    log.log(logging.WARNING if first else logging.DEBUG,
+                            "curriculum %s: more than %d tasks pending, the oldest expire (%d so far); "
+                            "unreported tasks should be released", hosted.curriculum.name, self.max_pending,
+                            hosted.curriculum.expired)
                 self._maybe_snapshot(hosted)
         return SampleReply([WireTask(tid, params) for tid, params in tasks]).encode()
 
@@ -302,6 +322,22 @@ class TeacherDaemon:
             self._maybe_snapshot(hosted)
             self._maybe_ask_values(hosted, [request.client])
         return ReportReply(request.seq, len(request.reports), False).encode()
+
+    def _on_release(self, key: zenoh.KeyExpr, payload: bytes) -> bytes:
+        """Release tasks a client will never report; those no longer pending are skipped (idempotent)."""
+        request = ReleaseRequest.decode(payload)
+        with self._lock:
+            hosted = self._hosted(key)
+            hosted.clients_seen[request.client] = time.monotonic()
+            try:
+                event = hosted.curriculum.release_event(request.client, request.task_ids)
+            except UnknownTaskError as exc:
+                raise UnknownTask(str(exc)) from None
+            if event is None:
+                return ReleaseReply(0).encode()
+            hosted.record(event)
+            self._maybe_snapshot(hosted)
+        return ReleaseReply(len(event["task_ids"])).encode()
 
     def _on_control(self, key: zenoh.KeyExpr, payload: bytes) -> bytes:
         request = ControlRequest.decode(payload)

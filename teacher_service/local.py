@@ -75,6 +75,16 @@ class LocalTeacher(BufferedTeacher):
             self.curriculum.apply(event)
             self._answer_values()
 
+    def _send_release(self, task_ids: list[int]) -> int:
+        try:
+            event = self.curriculum.release_event(self.client_id, task_ids)
+        except UnknownTaskError as exc:
+            raise UnknownTask(str(exc)) from None
+        if event is None:
+            return 0
+        self.curriculum.apply(event)
+        return len(event["task_ids"])
+
     def report_steps(self, records: Iterable[StepRecord | Mapping[str, Any]]) -> None:
         """Apply per-step records (for teachers that use them), as the daemon does."""
         wire = [(r if isinstance(r, StepRecord) else StepRecord(int(r["task_id"]), float(r["reward"]),
@@ -125,6 +135,7 @@ class LocalTeacher(BufferedTeacher):
 
     def close(self, flush: bool = True) -> None:
         if flush:
+            self.release_prefetched()
             self.flush()
 
     def __enter__(self) -> "LocalTeacher":
