@@ -51,12 +51,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--episodes", type=int, default=4000, help="synthetic demo: episodes per teacher")
     parser.add_argument("--expert-knowledge", default="high", choices=("none", "low", "high"))
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--max-episode-steps", type=int, default=None,
+                        help="SAC demo: shorter episodes (default: the env's 2000)")
     parser.add_argument("--runs-dir", default="runs")
     parser.add_argument("--no-progress", action="store_true")
 
 
 def run(teacher: str, steps: int, expert_knowledge: str, seed: int, runs_dir: str, *, eval_every: int,
-        eval_tasks: int, monitor_every: int, student_hp: list[str] = (), progress: bool = True) -> dict[str, Any]:
+        eval_tasks: int, monitor_every: int, student_hp: list[str] = (), progress: bool = True,
+        max_episode_steps: int | None = None) -> dict[str, Any]:
     run_dir = Path(runs_dir) / f"demo-{time.strftime('%Y%m%d-%H%M%S')}"
     run_dir.mkdir(parents=True, exist_ok=False)
     namespace = f"tma-demo-{run_dir.name}"
@@ -76,6 +79,8 @@ def run(teacher: str, steps: int, expert_knowledge: str, seed: int, runs_dir: st
                "--threads", "1", "--run-dir", str(student_dir)]
         for item in student_hp:
             cmd += ["--hp", item]
+        if max_episode_steps:
+            cmd += ["--max-episode-steps", str(max_episode_steps)]
         if not progress:
             cmd.append("--no-progress")
         with open(run_dir / "student.log", "wb") as student_log:
@@ -112,11 +117,13 @@ def run_from_args(args: argparse.Namespace) -> int:
         return 2
     summary = run(args.teacher, args.steps, args.expert_knowledge, args.seed, args.runs_dir,
                   eval_every=args.eval_every, eval_tasks=args.eval_tasks, monitor_every=args.monitor_every,
-                  student_hp=args.hp, progress=not args.no_progress)
+                  student_hp=args.hp, progress=not args.no_progress, max_episode_steps=args.max_episode_steps)
     print(f"\nSAC on Stump Tracks taught by {summary['teacher']} ({summary['expert_knowledge']} expert knowledge, "
           f"seed {summary['seed']}): {summary['steps']} steps, {summary['episodes']} episodes, "
           f"{summary['steps_per_s']} steps/s")
-    print(f"  mean return of the last 20 episodes: {summary['mean_recent_return']:.1f}")
+    recent = summary["mean_recent_return"]
+    print("  mean return of the last 20 episodes: "
+          + ("no episode has ended yet" if recent is None else f"{recent:.1f}"))
     print("  % of the evaluation tasks mastered: "
           + ", ".join(f"{pct:.0f}% at {step}" for step, pct in summary["curve"]))
     print(f"report: {summary['report']}/report.html ({summary['seconds']} s in all)")

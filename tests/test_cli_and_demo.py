@@ -60,6 +60,9 @@ def test_sac_demo_trains_over_the_bus_and_writes_a_report(tmp_path):
     """``make demo`` with a tiny budget: daemon, env worker and SAC student as processes, then the report."""
     out = tma("demo", "--steps", "1500", "--eval-every", "750", "--eval-tasks", "2", "--monitor-every", "750",
               "--hp", "random_steps=300", "--hp", "learning_starts=300", "--hp", "batch_size=64",
+              # episodes of at most 300 steps: a walker that squats without falling (as the original's
+              # sometimes does for thousands of steps) still ends episodes that the teacher counts
+              "--max-episode-steps", "300",
               "--runs-dir", str(tmp_path), "--no-progress", timeout=300)
     assert out.returncode == 0, out.stderr[-3000:]
     (run_dir,) = tmp_path.glob("demo-*")
@@ -70,7 +73,7 @@ def test_sac_demo_trains_over_the_bus_and_writes_a_report(tmp_path):
     log = [json.loads(line) for line in open(student / "log.jsonl")]
     episodes = [r for r in log if r["kind"] == "episode"]
     # the daemon counted exactly the episodes the student logged (ran in the env worker)
-    assert summary["episodes_seen_by_teacher"] == summary["episodes"] == len(episodes)
+    assert summary["episodes_seen_by_teacher"] == summary["episodes"] == len(episodes) >= 1500 // 300
     assert json.loads((student / "config.json").read_text())["env_worker"]
     records = [r for r in log if r["kind"] == "curriculum"]
     assert [r["step"] for r in records] == [750, 1500]
