@@ -6,7 +6,8 @@ import hashlib
 import pytest
 
 from env_service.parkour.tasks import ALL_NAMES, validate_task
-from env_service.test_sets import load_test_set, test_set_path
+from env_service import test_sets
+from env_service.test_sets import load_test_set
 
 SHA256 = {  # data/parkour/PROVENANCE.md
     "parkour_walking": "d89ca8498f0cedd12637ae4645ec58880faf04e004b38d1c841fc5633109a42f",
@@ -17,7 +18,7 @@ SHA256 = {  # data/parkour/PROVENANCE.md
 
 @pytest.mark.parametrize("name", list(SHA256))
 def test_each_set_is_the_shipped_file_with_100_full_tasks(name):
-    assert hashlib.sha256(test_set_path(name).read_bytes()).hexdigest() == SHA256[name]
+    assert hashlib.sha256(test_sets.test_set_path(name).read_bytes()).hexdigest() == SHA256[name]
     tasks = load_test_set(name)
     assert len(tasks) == 100
     for task in tasks:
