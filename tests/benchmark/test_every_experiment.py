@@ -14,6 +14,8 @@ from pathlib import Path
 import pytest
 
 pytest.importorskip("torch")
+# A launch of several smoke-profile seeds (one to two minutes): `make test-all` runs it.
+pytestmark = pytest.mark.slow
 
 from benchmark.launcher import plan  # noqa: E402
 

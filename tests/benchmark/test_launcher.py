@@ -126,6 +126,7 @@ def test_ctrl_c_checkpoints_the_running_seed_and_starts_no_other(tmp_path):
     assert BenchRunDir(bench).status({"run_id": str(first.relative_to(bench / "runs")), "steps": 2000}) == "partial"
 
 
+@pytest.mark.slow  # Ray's start-up makes it the longest launcher test: `make test-all` runs it
 def test_ray_backend_runs_a_two_seed_smoke(tmp_path):
     pytest.importorskip("ray")
     bench = tmp_path / "bench"

@@ -13,6 +13,8 @@ from pathlib import Path
 import pytest
 
 pytest.importorskip("torch")
+# A launch of several smoke-profile seeds (one to two minutes): `make test-all` runs it.
+pytestmark = pytest.mark.slow
 
 from benchmark.launcher import plan  # noqa: E402
 from env_service.test_sets import load_test_set  # noqa: E402
