@@ -13,13 +13,10 @@ reports what was asked.
 
 from __future__ import annotations
 
-import math
-from collections.abc import Mapping, Sequence
-from numbers import Real
-
-import numpy as np
+from collections.abc import Mapping
 
 from env_service.parkour.constants import DEFAULT_CPPN_SCALE, DEFAULT_CREEPERS_WIDTH
+from env_service.tasks import merge_task
 
 PARAM_NAMES = ("cppn_input_0", "cppn_input_1", "cppn_input_2", "creepers_height", "creepers_spacing",
                "water_level")
@@ -56,16 +53,6 @@ def bounds(box: str = "medium") -> dict[str, tuple[float, float]]:
     return out
 
 
-def _as_float(name: str, value) -> float:
-    real = isinstance(value, (Real, np.floating, np.integer))
-    if isinstance(value, (bool, np.bool_)) or not real:
-        raise ValueError(f"task parameter {name!r} must be a real number, got {type(value).__name__}")
-    value = float(value)
-    if not math.isfinite(value):
-        raise ValueError(f"task parameter {name!r} must be finite, got {value}")
-    return value
-
-
 def validate_task(task, base: Mapping[str, float] | None = None) -> dict[str, float]:
     """Merge ``task`` over ``base`` (the default task when None); return all eight values as floats.
 
@@ -73,22 +60,7 @@ def validate_task(task, base: Mapping[str, float] | None = None) -> dict[str, fl
     ``PARAM_NAMES`` order. Raises ValueError on unknown names, non-numbers, NaN or inf, and on a
     smoothing divisor not above 1 (the original asserts the same).
     """
-    out = dict(DEFAULT_TASK if base is None else base)
-    if isinstance(task, Mapping):
-        unknown = sorted(str(k) for k in task if k not in ALL_NAMES)
-        if unknown:
-            raise ValueError(f"unknown Parkour task parameter(s) {unknown}; expected {list(PARAM_NAMES)} "
-                             f"and optionally {list(OPTION_NAMES)}")
-        items = task.items()
-    elif isinstance(task, (Sequence, np.ndarray)) and not isinstance(task, (str, bytes)):
-        if len(task) != len(PARAM_NAMES):
-            raise ValueError(f"a Parkour task vector needs {len(PARAM_NAMES)} values {list(PARAM_NAMES)}, "
-                             f"got {len(task)}")
-        items = zip(PARAM_NAMES, task)
-    else:
-        raise ValueError(f"a task must be a mapping or a sequence, got {type(task).__name__}")
-    for name, value in items:
-        out[name] = _as_float(name, value)
+    out = merge_task(task, DEFAULT_TASK if base is None else base, PARAM_NAMES, ALL_NAMES, env="Parkour")
     if not out["terrain_cppn_scale"] > 1.0:
         raise ValueError(f"terrain_cppn_scale must be above 1, got {out['terrain_cppn_scale']}")
     return out
