@@ -52,13 +52,22 @@ def render_frame(env) -> np.ndarray:
     for end in lidar.endpoints(origin, env._lidar):
         draw.line([px(origin), px(end)], fill=LIDAR, width=1)
 
-    # Limbs first, then the critical parts (hull, head) on top, as the original draws them.
+    draw_body(draw, walker, px)
+    return np.asarray(img, dtype=np.uint8).copy()
+
+
+def draw_body(draw: ImageDraw.ImageDraw, walker, px, head_redness: float = 0.0) -> None:
+    """Every part polygon of ``walker``, filled with its colour and outlined darker; ``px`` maps
+    world points to pixels. Limbs first, then the critical parts (hull, head) on top, as the
+    original draws them; ``head_redness`` in [0, 1] turns the head towards red."""
     for part in sorted(walker.spec.parts, key=lambda p: p.critical):
         body = walker.bodies[part.name]
         x0, y0 = body.position
         c, s = math.cos(body.angle), math.sin(body.angle)
-        edge = tuple(max(0, v - 60) for v in part.color)
+        colour = part.color
+        if part.name == walker.spec.head and head_redness > 0.0:
+            colour = tuple(round(v + head_redness * (r - v)) for v, r in zip(colour, (255, 0, 0)))
+        edge = tuple(max(0, v - 60) for v in colour)
         for poly in part.polygons:
             pts = [px((x0 + c * vx - s * vy, y0 + s * vx + c * vy)) for vx, vy in poly]
-            draw.polygon(pts, fill=part.color, outline=edge)
-    return np.asarray(img, dtype=np.uint8).copy()
+            draw.polygon(pts, fill=colour, outline=edge)

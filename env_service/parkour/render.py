@@ -10,13 +10,13 @@ each grasp joint's anchor.
 
 from __future__ import annotations
 
-import math
 
 import numpy as np
 from PIL import Image, ImageDraw
 
 from env_service.constants import SCALE, TERRAIN_STEP, VIEWPORT_H, VIEWPORT_W
 from env_service.parkour.constants import FINISH_X
+from env_service.render import draw_body
 
 SKY = (230, 230, 255)
 WATER = (119, 172, 229)
@@ -73,18 +73,7 @@ def render_frame(env) -> np.ndarray:
     for end, kind in zip(env.lidar.endpoints(origin, env.lidar_fractions), env.lidar_types):
         draw.line([px(origin), px(end)], fill=LIDAR[kind], width=1)
 
-    dying = env.death_progress
-    for part in sorted(walker.spec.parts, key=lambda p: p.critical):
-        body = walker.bodies[part.name]
-        x0, y0 = body.position
-        c, s = math.cos(body.angle), math.sin(body.angle)
-        colour = part.color
-        if part.name == walker.spec.head and dying > 0.0:
-            colour = tuple(round(v + dying * (r - v)) for v, r in zip(colour, (255, 0, 0)))
-        edge = tuple(max(0, v - 60) for v in colour)
-        for poly in part.polygons:
-            pts = [px((x0 + c * vx - s * vy, y0 + s * vx + c * vy)) for vx, vy in poly]
-            draw.polygon(pts, fill=colour, outline=edge)
+    draw_body(draw, walker, px, head_redness=env.death_progress)
     if env.grasping is not None:
         for sensor in env.grasping.sensors:
             cx, cy = px(sensor.centre())
