@@ -15,25 +15,13 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
-from teacher_service.knowledge import KnowledgeLevel
-from teacher_service.teachers.registry import TEACHERS
+from teacher_service.teachers.registry import TEACHERS, can_run, teacher_label
 
 from ..report.stats import ALPHA, welch_p
 from .students import CHALLENGES
 
 BASELINE = "random"
-TEACHER_LABELS = {"random": "Random", "adr": "ADR", "alp_gmm": "ALP-GMM", "covar_gmm": "Covar-GMM", "riac": "RIAC",
-                  "goal_gan": "GoalGAN", "spdl": "SPDL", "setter_solver": "Setter-Solver"}
 LEVEL_WORDS = {"none": "no", "low": "low", "high": "high"}
-
-
-def teacher_label(name: str) -> str:
-    return TEACHER_LABELS.get(name, name)
-
-
-def can_run(teacher: str, level: str) -> bool:
-    cls = TEACHERS.get(teacher)
-    return cls is not None and KnowledgeLevel.parse(level) in cls.levels
 
 
 def populations(runs: Iterable[Mapping[str, Any]]) -> dict[tuple[str, str, str], list[float]]:

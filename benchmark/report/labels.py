@@ -5,8 +5,8 @@ the paper's row order (Tables 4-7): Random, ADR, ALP-GMM, Covar-GMM, GoalGAN, RI
 Setter-Solver; unknown names follow, sorted.  Experiments are keyed by the benchmark catalogue's names
 (``forgetting_student``, ``rugged_difficulty``...); :func:`canonical_experiment` maps other usual
 spellings (``Mostly unf.``, ``forgetting``, ``rugged``...) onto them, for grouping, labels, column
-order and matching the paper's cells; an unknown name is kept as it is.  Which teacher can run at which level follows REFERENCE.md: at ``none`` only Random,
-ALP-GMM, Covar-GMM, RIAC and SPDL.
+order and matching the paper's cells; an unknown name is kept as it is.  Teacher labels and which
+teacher can run at which level come from the teacher registry (``teacher_label``, ``can_run``).
 """
 
 from __future__ import annotations
@@ -14,12 +14,11 @@ from __future__ import annotations
 import re
 from typing import Iterable
 
+from teacher_service.teachers.registry import can_run, teacher_label  # can_run: for the report modules
+
 BASELINE = "random"
 
 TEACHER_ORDER = ("random", "adr", "alp_gmm", "covar_gmm", "goal_gan", "riac", "spdl", "setter_solver")
-TEACHER_LABELS = {"random": "Random", "adr": "ADR", "alp_gmm": "ALP-GMM", "covar_gmm": "Covar-GMM",
-                  "goal_gan": "GoalGAN", "riac": "RIAC", "spdl": "SPDL", "setter_solver": "Setter-Solver"}
-NO_EK_TEACHERS = frozenset({"random", "alp_gmm", "covar_gmm", "riac", "spdl"})
 
 EK_ORDER = ("none", "low", "high")
 EK_LABELS = {"none": "No EK", "low": "Low EK", "high": "High EK"}
@@ -59,7 +58,7 @@ def canonical_teacher(name: str) -> str:
     """The registry name of a teacher from any spelling of it (``"ALP-GMM"`` -> ``"alp_gmm"``)."""
     key = squash(name)
     for teacher in TEACHER_ORDER:
-        if squash(teacher) == key or squash(TEACHER_LABELS[teacher]) == key:
+        if squash(teacher) == key or squash(teacher_label(teacher)) == key:
             return teacher
     return str(name)
 
@@ -74,21 +73,12 @@ def canonical_experiment(name: str) -> str:
     return _EXPERIMENT_ALIASES.get(squash(name), str(name))
 
 
-def teacher_label(name: str) -> str:
-    return TEACHER_LABELS.get(name, name)
-
-
 def experiment_label(name: str) -> str:
     return EXPERIMENT_LABELS.get(canonical_experiment(name), name)
 
 
 def ek_label(name: str) -> str:
     return EK_LABELS.get(name, f"{name} EK")
-
-
-def can_run(teacher: str, ek: str) -> bool:
-    """Whether ``teacher`` can run at expert-knowledge level ``ek`` (REFERENCE.md)."""
-    return ek != "none" or teacher in NO_EK_TEACHERS or teacher not in TEACHER_ORDER
 
 
 def _ordered(names: Iterable[str], order: tuple[str, ...], canon=lambda n: n) -> list[str]:

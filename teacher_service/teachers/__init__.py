@@ -1,7 +1,8 @@
 """Curriculum algorithms (pure, no I/O) and the registry of teachers by name."""
 
 from .base import Hyperparameter, HyperparameterError, Teacher
-from .registry import TEACHERS, UnknownTeacherError, get_teacher_class, make_teacher, register_teacher
+from .registry import (TEACHERS, UnknownTeacherError, can_run, get_teacher_class, make_teacher, register_teacher,
+                       teacher_label)
 
 __all__ = [
     "Hyperparameter",
@@ -9,7 +10,9 @@ __all__ = [
     "Teacher",
     "TEACHERS",
     "UnknownTeacherError",
+    "can_run",
     "get_teacher_class",
     "make_teacher",
     "register_teacher",
+    "teacher_label",
 ]

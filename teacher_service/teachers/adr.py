@@ -60,6 +60,7 @@ def _float32_inside(limits: np.ndarray, towards: float) -> np.ndarray:
 
 class ADR(Teacher):
     name = "adr"
+    label = "ADR"
     summary = "Automatic Domain Randomization: grows uniform bounds from an easy task."
     levels = frozenset({KnowledgeLevel.LOW, KnowledgeLevel.HIGH})
     hyperparameters = (

@@ -2,25 +2,22 @@
 
 A teacher is a plain object: it never performs I/O and never knows about the bus.  The daemon (or
 an in-process :class:`teacher_service.curriculum.Curriculum`) is what binds it to students.
-
-This module also owns :class:`InlineExecutor`, the default ``fit_executor``, and
-:class:`InstallWaits`, the wall-clock record every teacher with deferred results (GMM refits,
-neural training steps) keeps of how long its updates waited for a result to be installed.
+Deferred results (the default ``fit_executor``, ``install_waits``) are ``teachers.deferred``'s.
 """
 
 from __future__ import annotations
 
 import math
-import time
 from abc import ABC, abstractmethod
 from concurrent.futures import Future
 from dataclasses import dataclass
-from typing import Any, Callable, ClassVar, Mapping
+from typing import Any, ClassVar, Mapping
 
 import numpy as np
 
 from ..knowledge import ALL_LEVELS, ExpertKnowledge, KnowledgeLevel
 from ..spaces import TaskSpace
+from .deferred import InlineExecutor, InstallWaits
 
 
 class HyperparameterError(ValueError):
@@ -62,78 +59,22 @@ class Hyperparameter:
                 "low": self.low, "high": self.high, "doc": self.doc}
 
 
-class InlineExecutor:
-    """Runs a submitted function at once: the default ``fit_executor`` of every teacher."""
-
-    def submit(self, fn: Callable[..., Any], *args: Any) -> Future:
-        future: Future = Future()
-        try:
-            future.set_result(fn(*args))
-        except Exception as exc:  # delivered by future.result(), as a pool would
-            future.set_exception(exc)
-        return future
-
-
-SLOW_INSTALL_MS = 2.0  # the daemon's budget for a request stalled by a deferred result
-
-
-class InstallWaits:
-    """How long a teacher's updates waited for deferred results (model fits, training steps).
-
-    A teacher that sends work to its ``fit_executor`` and installs the result a fixed number of
-    episodes later takes that result through :meth:`result`, which times the wait: zero when the
-    work finished in time, else the time the update (and so, in the daemon, every request queued
-    behind it) stood still.  Kept per teacher object: ``installs``, the longest wait, the number of
-    waits over :data:`SLOW_INSTALL_MS` and their total.
-
-    Wall-clock diagnostics depend on the machine, not on the events, so they are deliberately not
-    part of the teacher's state: never saved, restored or digested; ``describe()`` reports them
-    (:meth:`describe`).
-    """
-
-    def __init__(self) -> None:
-        self.installs = 0
-        self.total_s = 0.0
-        self.max_ms = 0.0
-        self.over_2ms = 0
-
-    def result(self, future: Any, compute: Callable[[], Any]) -> Any:
-        """``future.result()``, timed; if the future failed (e.g. a broken process pool), the work
-        is pure, so ``compute()`` does it here instead (also counted as waiting)."""
-        started = time.perf_counter()
-        try:
-            value = future.result()
-        except Exception:
-            value = compute()
-        self.record(time.perf_counter() - started)
-        return value
-
-    def record(self, seconds: float) -> None:
-        waited_ms = seconds * 1e3
-        self.installs += 1
-        self.total_s += seconds
-        self.max_ms = max(self.max_ms, waited_ms)
-        self.over_2ms += waited_ms > SLOW_INSTALL_MS
-
-    def describe(self) -> dict[str, Any]:
-        return {"installs": self.installs, "install_wait_max_ms": round(self.max_ms, 3),
-                "install_waits_over_2ms": self.over_2ms, "install_wait_total_ms": round(self.total_s * 1e3, 3)}
-
-
 class Teacher(ABC):
     """A curriculum algorithm over a bounded task space.
 
-    Subclasses declare ``name``, ``hyperparameters`` and the expert-knowledge ``levels`` they can run
-    at, and receive validated hyperparameters as keyword arguments.  All randomness comes from
-    ``self.rng``, seeded by the constructor, and is part of ``state_dict()``.
+    Subclasses declare ``name`` (the registry key), ``label`` (the name shown to people),
+    ``hyperparameters`` and the expert-knowledge ``levels`` they can run at, and receive validated
+    hyperparameters as keyword arguments.  All randomness comes from ``self.rng``, seeded by the
+    constructor, and is part of ``state_dict()``.
 
     ``fit_executor`` is where a teacher may send expensive pure computations (model fits) to be
-    run off the caller's thread; the daemon replaces the inline default with a process pool.  A
-    teacher must stay deterministic whichever executor it is given.  ``install_waits`` records how
-    long it waited for those results (:class:`InstallWaits`; not part of the state).
+    run off the caller's thread (see ``teachers.deferred``); the daemon replaces the inline default
+    with a process pool.  A teacher must stay deterministic whichever executor it is given.
+    ``install_waits`` records how long it waited for those results (not part of the state).
     """
 
     name: ClassVar[str]
+    label: ClassVar[str] = ""  # the human-readable name shown in tables and plots ("ALP-GMM")
     summary: ClassVar[str] = ""
     hyperparameters: ClassVar[tuple[Hyperparameter, ...]] = ()
     levels: ClassVar[frozenset[KnowledgeLevel]] = ALL_LEVELS

@@ -12,7 +12,7 @@ initial Gaussian at ``high`` expert knowledge.
 Choices where the description leaves room, documented here:
 * ``r_p`` exploration stays uniform at every level: the paper (appendix A) adds the initial Gaussian
   to the bootstrap phase only, and describes ``r_p`` as uniform sampling;
-* the GMM fitting, selection and sampling helpers are shared with ALP-GMM (see ``alp_gmm``): k runs
+* the GMM fitting, selection and sampling helpers are shared with ALP-GMM (see ``gmm``): k runs
   over 2..max_k inclusive and one fit seed is drawn from ``self.rng`` per refit;
 * a batch's mixture is used ``fit_lag`` episodes after the batch closes (see ``gmm``);
 * the returns the teacher sees are used as they are (reward-scaled when the curriculum scales them).
@@ -31,6 +31,7 @@ from .gmm import GMMFit, GMMTeacher
 
 class CovarGMM(GMMTeacher):
     name = "covar_gmm"
+    label = "Covar-GMM"
     summary = "GMMs over (task, time, return); samples Gaussians where return grows with time."
     levels = ALL_LEVELS
     hyperparameters = (
@@ -44,10 +45,6 @@ class CovarGMM(GMMTeacher):
     def __init__(self, space, knowledge, seed, **hyperparameters):
         self._batch: list[np.ndarray] = []  # [task..., t, return] rows of the current batch
         super().__init__(space, knowledge, seed, **hyperparameters)
-
-    @property
-    def gaussian_lps(self) -> np.ndarray | None:
-        return self._weights
 
     def gaussian_weights(self, fit: GMMFit) -> np.ndarray:
         return self.learning_progress(fit, self.space.ndim, self.hp["absolute_lp"])

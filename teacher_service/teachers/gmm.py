@@ -1,29 +1,24 @@
-"""Gaussian-mixture machinery shared by ALP-GMM and Covar-GMM, including deferred refits.
+"""Gaussian-mixture machinery shared by ALP-GMM and Covar-GMM.
 
 This module owns:
 
 * :func:`fit_gmm_by_aic`: full-covariance GaussianMixtures for k = 2..max_k on a data matrix, the
   lowest-AIC one kept: a pure function of (data, max_k, seed) returning plain parameters
   (:class:`GMMFit`), so it can run in another process;
-* :class:`GaussianTaskSampler` and :func:`proportional_choice`: drawing a task from a fit;
+* :class:`GaussianTaskSampler`: drawing a task from one Gaussian of a fit;
 * :class:`GMMTeacher`: what both teachers share: the bootstrap, ``r_p`` exploration, sampling from
-  the current mixture, and *deferred refits*.
+  the current mixture, and refits as deferred results.
 
-Deferred refits keep a 100+ ms fit off the request path without giving up determinism.  Every
-``n`` episodes the teacher closes a batch and submits ``fit_gmm_by_aic(batch, max_k, seed)`` to
-its ``fit_executor`` (the daemon gives it a process pool; by default it runs inline).  The new
-mixture is installed after exactly ``fit_lag`` more episodes, whatever the wall-clock timing (the
-update that reaches that point waits for the fit if it is not done yet).  So a run depends only on
-its seed and its events, never on how fast the fit was; ``fit_lag=0`` installs the mixture at once,
-as in the original algorithm.  How long installs waited for their fit is recorded in the teacher's
-``install_waits`` (``base.InstallWaits``, wall-clock diagnostics outside the state) and shown by
-``describe()``.
+Refits.  Every ``n`` episodes the teacher closes a batch and submits ``fit_gmm_by_aic(batch,
+max_k, seed)`` to its ``fit_executor`` as a ``deferred.Deferred``; the new mixture is installed
+after exactly ``fit_lag`` more episodes, whatever the wall-clock timing (the update that reaches
+that point waits for the fit if it is not done yet).  So a run depends only on its seed and its
+events; ``fit_lag=0`` installs the mixture at once, as in the original algorithm.
 """
 
 from __future__ import annotations
 
 import warnings
-from concurrent.futures import Future
 from dataclasses import dataclass
 from typing import Any, Callable, Mapping
 
@@ -34,6 +29,8 @@ from threadpoolctl import threadpool_limits
 
 from ..knowledge import KnowledgeLevel
 from .base import Hyperparameter, HyperparameterError, Teacher
+from .choice import proportional_choice
+from .deferred import Deferred, DeferredTeacher
 
 _FIT_SEED_LIMIT = 2**31 - 1
 DEFAULT_FIT_LAG = 50
@@ -112,25 +109,7 @@ class GaussianTaskSampler:
         return self.means[index] + self.factors[index] @ rng.standard_normal(self.means.shape[1])
 
 
-def proportional_choice(weights: np.ndarray, rng: np.random.Generator) -> int:
-    """An index drawn with probability proportional to ``max(0, weights)``; uniform if they sum to 0."""
-    w = np.maximum(np.asarray(weights, dtype=np.float64), 0.0)
-    cdf = np.cumsum(w)
-    if not cdf[-1] > 0.0:  # also catches NaN
-        return int(rng.integers(len(w)))
-    # side="right" never lands on a zero-weight entry.
-    return int(min(np.searchsorted(cdf, rng.random() * cdf[-1], side="right"), len(w) - 1))
-
-
-@dataclass
-class _PendingFit:
-    data: np.ndarray
-    seed: int
-    install_at: int
-    future: Future
-
-
-class GMMTeacher(Teacher):
+class GMMTeacher(DeferredTeacher, Teacher):
     """Base of the GMM teachers; subclasses build the batch rows and weigh the Gaussians."""
 
     common_hyperparameters = (
@@ -150,7 +129,7 @@ class GMMTeacher(Teacher):
         self.bootstrap_from_initial = knowledge.level is KnowledgeLevel.HIGH
         self.episodes = 0
         self.n_fits = 0
-        self._pending: _PendingFit | None = None
+        self.deferred = Deferred(fit_gmm_by_aic, self.install_waits)
         self._set_fit(None)
 
     # ------------------------------------------------------------------ what subclasses provide
@@ -168,32 +147,20 @@ class GMMTeacher(Teacher):
 
     def _episode_done(self, batch: Callable[[], np.ndarray]) -> None:
         """Count an episode; install a due fit; close the batch (``batch()``) every ``n`` episodes."""
+        self.poll_deferred()
         self.episodes += 1
-        if self._pending is not None and self.episodes >= self._pending.install_at:
+        if self.deferred.due(self.episodes):
             self._install()
         if self.episodes % self.hp["n"] == 0:
             data = batch()
             seed = int(self.rng.integers(_FIT_SEED_LIMIT))
-            self._submit(data, seed, self.episodes + self.hp["fit_lag"])
+            self.deferred.submit((data, self.hp["max_k"], seed), self.episodes + self.hp["fit_lag"],
+                                 executor=self.fit_executor)
             if self.hp["fit_lag"] == 0:
                 self._install()
 
-    def _submit(self, data: np.ndarray, seed: int, install_at: int) -> None:
-        future = self.fit_executor.submit(fit_gmm_by_aic, data, self.hp["max_k"], seed)
-        self._pending = _PendingFit(data, seed, install_at, future)
-
-    def blocking_result(self, episodes: int) -> Future | None:
-        pending = self._pending
-        if pending is not None and self.episodes + episodes >= pending.install_at and not pending.future.done():
-            return pending.future
-        return None
-
     def _install(self) -> None:
-        pending, self._pending = self._pending, None
-        # A broken process pool fails the future: the fit is pure, so it is then computed here.
-        fit = self.install_waits.result(pending.future,
-                                        lambda: fit_gmm_by_aic(pending.data, self.hp["max_k"], pending.seed))
-        self._set_fit(fit)
+        self._set_fit(self.take_deferred())
         self.n_fits += 1
 
     # ------------------------------------------------------------------ sampling
@@ -208,6 +175,7 @@ class GMMTeacher(Teacher):
         return self.space.clip(self._sampler.sample(index, rng))
 
     def sample_task(self) -> np.ndarray:
+        self.poll_deferred()
         if self.gmm is None:
             return self._bootstrap_sample(self.rng)
         if self.rng.random() < self.hp["r_p"]:
@@ -222,31 +190,29 @@ class GMMTeacher(Teacher):
     # ------------------------------------------------------------------ state
 
     def _gmm_state(self) -> dict[str, Any]:
-        pending = self._pending
         return {
             "episodes": self.episodes,
             "n_fits": self.n_fits,
             "gmm": None if self.gmm is None else self.gmm.to_state(),
-            "pending_fit": None if pending is None else
-            {"data": pending.data.copy(), "seed": pending.seed, "install_at": pending.install_at},
+            "pending_fit": self.deferred.state(),
         }
 
     def _load_gmm_state(self, state: Mapping[str, Any]) -> None:
         self.episodes = int(state["episodes"])
         self.n_fits = int(state["n_fits"])
         self._set_fit(None if state["gmm"] is None else GMMFit.from_state(state["gmm"]))
-        self._pending = None
         pending = state["pending_fit"]
-        if pending is not None:  # the fit's inputs are kept, so it is simply run again
-            self._submit(np.asarray(pending["data"], dtype=np.float64), int(pending["seed"]),
-                         int(pending["install_at"]))
+        if pending is not None and "args" not in pending:  # a snapshot from before the Deferred layout
+            pending = {"args": [np.asarray(pending["data"], dtype=np.float64), self.hp["max_k"], int(pending["seed"])],
+                       "install_at": int(pending["install_at"]), "tag": None}
+        self.deferred.load(pending)
 
     def _gmm_describe(self, dims: list[str]) -> dict[str, Any]:
         return {
             "episodes": self.episodes,
             "bootstrapping": self.gmm is None,
             "n_fits": self.n_fits,
-            "fit_pending": self._pending is not None,
+            "fit_pending": self.deferred.pending,
             **self.install_waits.describe(),
             "dims": dims,
             "gmm": None,

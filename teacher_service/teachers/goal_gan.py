@@ -23,7 +23,7 @@ Choices where the description leaves room, documented here:
   buffered goal is within epsilon x range on every dimension (the original used a Euclidean
   distance of 0.1 x the norm of the ranges);
 * goals drawn from the buffer are proposed once and not labelled (as in the original);
-* training runs off the request path (``torch_utils.OffPathStep``): the new weights are used
+* training runs off the request path (``deferred.Deferred``): the new weights are used
   ``train_lag`` episodes after the n-th labelled goal (0: at once, the original timing).  The
   pretraining is such a step too, submitted on the first call and used 2 x ``train_lag`` episodes
   later (it runs twice as many iterations); until then goals come from the initial Gaussian that
@@ -41,9 +41,11 @@ import numpy as np
 
 from ..knowledge import KnowledgeLevel
 from .base import Hyperparameter, HyperparameterError, Teacher
-from .torch_utils import (OffPathStep, OffPathStepTeacher, fit_worker_threads, generator_state, linear_layers,
-                          load_module_state, load_optimizer_state, make_generator, mlp, module_state, numpy_mlp,
-                          optimizer_state, require_torch, set_generator_state, torch_seed)
+from .deferred import Deferred, DeferredTeacher
+from .task_key import task_key
+from .torch_utils import (fit_worker_threads, generator_state, linear_layers, load_module_state, load_optimizer_state,
+                          make_generator, mlp, module_state, numpy_mlp, optimizer_state, require_torch,
+                          set_generator_state, torch_seed)
 
 GENERATOR_HIDDEN = (256, 256)
 DISCRIMINATOR_HIDDEN = (128, 128)
@@ -118,12 +120,9 @@ def train_gan(nets: Mapping[str, Any], data: np.ndarray, labels: np.ndarray, ite
     }
 
 
-def _key(task: np.ndarray) -> bytes:
-    return (np.asarray(task, dtype=np.float64).reshape(-1) + 0.0).tobytes()  # -0.0 and 0.0 alike
-
-
-class GoalGAN(OffPathStepTeacher, Teacher):
+class GoalGAN(DeferredTeacher, Teacher):
     name = "goal_gan"
+    label = "GoalGAN"
     summary = "A GAN generating goals of intermediate difficulty (binary success), with a success buffer."
     levels = frozenset({KnowledgeLevel.LOW, KnowledgeLevel.HIGH})
     requires = ("torch",)
@@ -174,7 +173,7 @@ class GoalGAN(OffPathStepTeacher, Teacher):
         self.pretrained = self.hp["pretrain_iters"] == 0
         self.last_labels: dict[str, float] | None = None
         self.last_losses: dict[str, float] | None = None
-        self._step = OffPathStep(train_gan, self.install_waits)
+        self.deferred = Deferred(train_gan, self.install_waits)
         if not self.pretrained:
             samples = space.clip(self.rng.normal(knowledge.initial.mean, knowledge.initial.std,
                                                  size=(self.hp["pretrain_samples"], ndim)))
@@ -200,11 +199,11 @@ class GoalGAN(OffPathStepTeacher, Teacher):
     def _submit(self, tag: str, data: np.ndarray, labels: np.ndarray, iters: int, lag: int) -> None:
         args = (self._nets, data, labels.astype(np.float32), iters, self.hp["batch_size"], self.hp["lr"],
                 torch_seed(self.rng))
-        self._step.submit(args, self.episodes + lag, tag)
+        self.deferred.submit(args, self.episodes + lag, tag)
 
     def _install(self) -> None:
-        tag = self._step.tag
-        result = self._step.take(self.fit_executor)
+        tag = self.deferred.tag
+        result = self.take_deferred()
         self._set_nets(result["nets"])
         if tag == "pretrain":
             self.pretrained = True
@@ -221,7 +220,7 @@ class GoalGAN(OffPathStepTeacher, Teacher):
     # ------------------------------------------------------------------ teacher API
 
     def sample_task(self) -> np.ndarray:
-        self._step.poll(self.fit_executor)
+        self.poll_deferred()
         if self.queue:
             return self.queue.popleft().copy()
         if self.rng.random() < self.hp["p_old"] and len(self.buffer):
@@ -234,14 +233,14 @@ class GoalGAN(OffPathStepTeacher, Teacher):
         else:
             goal = self.knowledge.initial.sample(self.rng, self.space)
         task = self.space.clip(goal + self.rng.normal(0.0, 1.0, self.space.ndim) * self._noise_std) + 0.0
-        self.pending.setdefault(_key(task), []).append([])
+        self.pending.setdefault(task_key(task), []).append([])
         self.queue.extend(task.copy() for _ in range(self.hp["n_rollouts"] - 1))
         return task
 
     def episodic_update(self, task: np.ndarray, episodic_return: float, success: bool) -> None:
-        self._step.poll(self.fit_executor)
+        self.poll_deferred()
         self.episodes += 1
-        key = _key(task)
+        key = task_key(task)
         proposals = self.pending.get(key)
         if proposals is not None:
             proposals[0].append(bool(success))
@@ -255,7 +254,7 @@ class GoalGAN(OffPathStepTeacher, Teacher):
                 del proposals[0]
                 if not proposals:
                     del self.pending[key]
-        if self._step.due(self.episodes):
+        if self.deferred.due(self.episodes):
             self._install()
         if len(self.labelled) >= self.hp["n"]:
             self._train_on_labelled()
@@ -268,7 +267,7 @@ class GoalGAN(OffPathStepTeacher, Teacher):
                             "too_easy_fraction": float(np.mean(rates > self.hp["r_max"])),
                             "too_hard_fraction": float(np.mean(rates < self.hp["r_min"]))}
         if labels.any():
-            if self._step.pending:  # the previous step (pretraining) must be in the weights first
+            if self.deferred.pending:  # the previous step (pretraining) must be in the weights first
                 self._install()
             self._submit("train", self._normalise(np.array(self.labelled)), labels.astype(np.float64),
                          self.hp["train_iters"], self.hp["train_lag"])
@@ -300,7 +299,7 @@ class GoalGAN(OffPathStepTeacher, Teacher):
             "pretrained": self.pretrained,
             "last_labels": self.last_labels,
             "last_losses": self.last_losses,
-            "step": self._step.state(),
+            "step": self.deferred.state(),
         }
 
     def _load_state(self, state: Mapping[str, Any]) -> None:
@@ -316,7 +315,7 @@ class GoalGAN(OffPathStepTeacher, Teacher):
         self.pretrained = bool(state["pretrained"])
         self.last_labels = state["last_labels"]
         self.last_losses = state["last_losses"]
-        self._step.load(state["step"])
+        self.deferred.load(state["step"])
 
     def describe(self) -> dict[str, Any]:
         return {
@@ -325,7 +324,7 @@ class GoalGAN(OffPathStepTeacher, Teacher):
             "pretrained": self.pretrained,
             "trainings": self.trainings,
             "skipped_trainings": self.skipped_trainings,
-            "training_pending": self._step.pending,
+            "training_pending": self.deferred.pending,
             **self.install_waits.describe(),
             "labelled_since_training": len(self.labelled),
             "goals_awaiting_results": sum(len(p) for p in self.pending.values()),

@@ -12,6 +12,7 @@ from .base import Teacher
 
 class RandomTeacher(Teacher):
     name = "random"
+    label = "Random"
     summary = "Uniform sampling over the task space bounds."
     levels = ALL_LEVELS
 

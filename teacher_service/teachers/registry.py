@@ -2,6 +2,8 @@
 
 ``register_teacher`` adds a Teacher subclass; ``make_teacher`` builds one with validated
 hyperparameters after checking that it can run at the requested expert-knowledge level.
+:func:`teacher_label` and :func:`can_run` answer, from the registered classes, what tables and
+plots show about a teacher name: its human-readable label, and whether it runs at a level.
 
 The neural teachers (GoalGAN, Setter-Solver, SPDL) are registered whether or not torch is
 installed: their modules import torch only when a teacher is built, which raises
@@ -12,7 +14,7 @@ from __future__ import annotations
 
 from typing import Any, Mapping
 
-from ..knowledge import ExpertKnowledge
+from ..knowledge import ExpertKnowledge, KnowledgeLevel
 from ..spaces import TaskSpace
 from .adr import ADR
 from .alp_gmm import ALPGMM
@@ -38,8 +40,9 @@ class UnsupportedLevelError(ValueError):
 
 def register_teacher(cls: type[Teacher]) -> type[Teacher]:
     """Register ``cls`` under ``cls.name`` (usable as a class decorator)."""
-    if not getattr(cls, "name", None):
-        raise ValueError(f"{cls.__name__} must define a class attribute 'name'")
+    for attribute in ("name", "label"):
+        if not getattr(cls, attribute, None):
+            raise ValueError(f"{cls.__name__} must define a class attribute {attribute!r}")
     if cls.name in TEACHERS and TEACHERS[cls.name] is not cls:
         raise ValueError(f"a different teacher is already registered as {cls.name!r}")
     TEACHERS[cls.name] = cls
@@ -51,6 +54,25 @@ def get_teacher_class(name: str) -> type[Teacher]:
         return TEACHERS[name]
     except KeyError:
         raise UnknownTeacherError(f"unknown teacher {name!r}; registered: {', '.join(sorted(TEACHERS))}") from None
+
+
+def teacher_label(name: str) -> str:
+    """The label of teacher ``name`` ("alp_gmm" -> "ALP-GMM"); a name not registered is its own label."""
+    cls = TEACHERS.get(name)
+    return name if cls is None else cls.label
+
+
+def can_run(name: str, level: str | KnowledgeLevel) -> bool:
+    """False only where the registry knows that teacher ``name`` cannot run at expert-knowledge
+    ``level`` (not one of its ``levels``).  A name or level it does not know gives True: results may
+    name teachers or levels this build lacks, and nothing says they could not run.  Installed extras
+    (``requires``) are not considered: whether torch is present here says nothing about a run."""
+    cls = TEACHERS.get(name)
+    try:
+        parsed = KnowledgeLevel.parse(level)
+    except ValueError:
+        return True
+    return cls is None or parsed in cls.levels
 
 
 def make_teacher(name: str, space: TaskSpace, knowledge: ExpertKnowledge, seed: int,

@@ -30,8 +30,8 @@ from typing import Any, Mapping
 import numpy as np
 
 from ..knowledge import ALL_LEVELS
-from .alp_gmm import proportional_choice
 from .base import Hyperparameter, HyperparameterError, Teacher
+from .choice import proportional_choice
 
 _P_MUTATE, _P_UNIFORM = 0.1, 0.2  # the remaining 0.7: ALP-chosen region, uniform inside it
 _MUTATION_STD = 0.1
@@ -70,6 +70,7 @@ class _Region:
 
 class RIAC(Teacher):
     name = "riac"
+    label = "RIAC"
     summary = "Splits the task space into regions of maximal ALP difference; samples by region ALP."
     levels = ALL_LEVELS
     hyperparameters = (

@@ -23,7 +23,7 @@ Choices where the description leaves room, documented here:
 * the setter's training noise z and f are the ones each episode's task was sampled with;
 * non-exploratory samples come from the setter at feasibility ``monitor_feasibility`` (default 0.5:
   tasks the judge deems 50% feasible);
-* the steps run off the request path (``torch_utils.OffPathStep``) and are used ``train_lag``
+* the steps run off the request path (``deferred.Deferred``) and are used ``train_lag``
   episodes after the n-th episode (0: at once, the original timing); sampling evaluates the
   setter in numpy (:func:`numpy_setter_forward`), so the request path never runs torch, and
   ``describe()`` reports how long installs waited for their step (``install_waits``);
@@ -40,9 +40,11 @@ import numpy as np
 
 from ..knowledge import KnowledgeLevel
 from .base import Hyperparameter, HyperparameterError, Teacher
-from .torch_utils import (OffPathStep, OffPathStepTeacher, fit_worker_threads, generator_state, linear_layers,
-                          load_module_state, load_optimizer_state, make_generator, mlp, module_state, optimizer_state,
-                          require_torch, set_generator_state, torch_seed)
+from .deferred import Deferred, DeferredTeacher
+from .task_key import task_key
+from .torch_utils import (fit_worker_threads, generator_state, linear_layers, load_module_state, load_optimizer_state,
+                          make_generator, mlp, module_state, optimizer_state, require_torch, set_generator_state,
+                          torch_seed)
 
 N_BLOCKS = 3
 JUDGE_HIDDEN = (64, 64, 64)
@@ -218,12 +220,9 @@ def setter_solver_step(nets: Mapping[str, Any], ndim: int, hidden: int, lr: floa
 # --- the teacher --------------------------------------------------------------------------------
 
 
-def _key(task: np.ndarray) -> bytes:
-    return (np.asarray(task, dtype=np.float64).reshape(-1) + 0.0).tobytes()
-
-
-class SetterSolver(OffPathStepTeacher, Teacher):
+class SetterSolver(DeferredTeacher, Teacher):
     name = "setter_solver"
+    label = "Setter-Solver"
     summary = "A conditional RealNVP setter and a success judge, trained on binary success."
     levels = frozenset({KnowledgeLevel.LOW, KnowledgeLevel.HIGH})
     requires = ("torch",)
@@ -259,7 +258,7 @@ class SetterSolver(OffPathStepTeacher, Teacher):
         self.episodes = 0
         self.updates = 0
         self.last_step: dict[str, Any] | None = None
-        self._step = OffPathStep(setter_solver_step, self.install_waits)
+        self.deferred = Deferred(setter_solver_step, self.install_waits)
 
     def _set_nets(self, nets: dict[str, Any]) -> None:
         self._nets = nets
@@ -272,27 +271,27 @@ class SetterSolver(OffPathStepTeacher, Teacher):
     def sample_task(self) -> np.ndarray:
         import torch
 
-        self._step.poll(self.fit_executor)
+        self.poll_deferred()
         feasibility = float(self.rng.uniform(MIN_FEASIBILITY, 1.0))
         z = torch.randn(1, self.space.ndim, generator=self.torch_generator).numpy()[0]
         u, task = self._setter_task(z, feasibility)
         row = np.concatenate([u, [feasibility], z.astype(np.float64)])
-        self.pending.setdefault(_key(task), []).append(row)
+        self.pending.setdefault(task_key(task), []).append(row)
         return task
 
     def episodic_update(self, task: np.ndarray, episodic_return: float, success: bool) -> None:
-        self._step.poll(self.fit_executor)
+        self.poll_deferred()
         self.episodes += 1
-        key = _key(task)
+        key = task_key(task)
         rows = self.pending.get(key)
         if rows is not None:  # tasks this teacher did not sample carry no (z, f) and are ignored
             self.batch.append(np.append(rows.pop(0), float(bool(success))))
             if not rows:
                 del self.pending[key]
-        if self._step.due(self.episodes):
+        if self.deferred.due(self.episodes):
             self._install()
         if self.episodes % self.hp["n"] == 0 and self.batch:
-            if self._step.pending:
+            if self.deferred.pending:
                 self._install()
             self._submit()
             if self.hp["train_lag"] == 0:
@@ -305,10 +304,10 @@ class SetterSolver(OffPathStepTeacher, Teacher):
         batch = {"u": rows[:, :ndim], "f": rows[:, ndim], "z": rows[:, ndim + 1:2 * ndim + 1],
                  "success": rows[:, -1]}
         args = (self._nets, ndim, self.hp["n_hidden"], self.hp["lr"], self.hp["delta"], batch, torch_seed(self.rng))
-        self._step.submit(args, self.episodes + self.hp["train_lag"])
+        self.deferred.submit(args, self.episodes + self.hp["train_lag"])
 
     def _install(self) -> None:
-        result = self._step.take(self.fit_executor)
+        result = self.take_deferred()
         self._set_nets(result["nets"])
         self.updates += 1
         self.last_step = result["info"]
@@ -326,7 +325,7 @@ class SetterSolver(OffPathStepTeacher, Teacher):
             "batch": np.array(self.batch, dtype=np.float64).reshape(-1, 2 * ndim + 2),
             "counters": [self.episodes, self.updates],
             "last_step": self.last_step,
-            "step": self._step.state(),
+            "step": self.deferred.state(),
         }
 
     def _load_state(self, state: Mapping[str, Any]) -> None:
@@ -338,14 +337,14 @@ class SetterSolver(OffPathStepTeacher, Teacher):
         self.batch = [row.copy() for row in np.array(state["batch"], dtype=np.float64).reshape(-1, 2 * ndim + 2)]
         self.episodes, self.updates = (int(v) for v in state["counters"])
         self.last_step = state["last_step"]
-        self._step.load(state["step"])
+        self.deferred.load(state["step"])
 
     def describe(self) -> dict[str, Any]:
         return {
             "updates": self.updates,
             "episodes": self.episodes,
             "episodes_since_step": len(self.batch),
-            "step_pending": self._step.pending,
+            "step_pending": self.deferred.pending,
             **self.install_waits.describe(),
             "tasks_awaiting_results": sum(len(r) for r in self.pending.values()),
             "last_step": None if self.last_step is None else dict(self.last_step),

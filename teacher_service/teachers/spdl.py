@@ -30,7 +30,7 @@ Where the numbers come from (documented choices):
   ``value_wait`` reported episodes for the answer (:meth:`SPDL.value_update`; the daemon asks the
   student over the bus and logs the answer as an event).  Without an answer the returns above are
   used.  ``describe()`` says which (``value_source``).  ``value_wait=0`` never waits;
-* the update runs off the request path (``torch_utils.OffPathStep``) and is used ``train_lag``
+* the update runs off the request path (``deferred.Deferred``) and is used ``train_lag``
   episodes later (0: at once); episodes finished meanwhile count for the next update, with the
   density q_i of the distribution that sampled them; ``describe()`` reports how long installs
   waited for their update (``install_waits``);
@@ -58,7 +58,9 @@ import numpy as np
 
 from ..knowledge import ALL_LEVELS
 from .base import Hyperparameter, Teacher
-from .torch_utils import OffPathStep, OffPathStepTeacher, fit_worker_threads, require_torch, torch_seed
+from .deferred import Deferred, DeferredTeacher
+from .task_key import task_key
+from .torch_utils import fit_worker_threads, require_torch, torch_seed
 
 DEFAULT_TRAIN_LAG = 10
 DEFAULT_VALUE_WAIT = 10
@@ -280,12 +282,9 @@ def spdl_step(mean: np.ndarray, chol: np.ndarray, target_mean: np.ndarray, targe
 # --- the teacher --------------------------------------------------------------------------------
 
 
-def _key(task: np.ndarray) -> bytes:
-    return (np.asarray(task, dtype=np.float64).reshape(-1) + 0.0).tobytes()
-
-
-class SPDL(OffPathStepTeacher, Teacher):
+class SPDL(DeferredTeacher, Teacher):
     name = "spdl"
+    label = "SPDL"
     summary = "Self-Paced DRL: a Gaussian moved toward a target distribution at the pace of the student's values."
     levels = ALL_LEVELS
     needs_steps = True
@@ -338,7 +337,7 @@ class SPDL(OffPathStepTeacher, Teacher):
         self._awaiting: dict[str, Any] | None = None
         self.value_source: str | None = None
         self.last_update: dict[str, Any] | None = None
-        self._step = OffPathStep(spdl_step, self.install_waits)
+        self.deferred = Deferred(spdl_step, self.install_waits)
 
     # ------------------------------------------------------------------ the distribution
 
@@ -370,10 +369,10 @@ class SPDL(OffPathStepTeacher, Teacher):
     # ------------------------------------------------------------------ teacher API
 
     def sample_task(self) -> np.ndarray:
-        self._step.poll(self.fit_executor)
+        self.poll_deferred()
         context = self._draw(self.rng)
         task = self.space.clip(context) + 0.0
-        self.draws.setdefault(_key(task), []).append(np.append(context, self._log_density(context)))
+        self.draws.setdefault(task_key(task), []).append(np.append(context, self._log_density(context)))
         return task
 
     def non_exploratory_sample(self, rng: np.random.Generator) -> np.ndarray:
@@ -385,7 +384,7 @@ class SPDL(OffPathStepTeacher, Teacher):
         self.length_steps += int(length or 0)
 
     def step_update(self, records: list[Any]) -> None:
-        self._step.poll(self.fit_executor)
+        self.poll_deferred()
         discount = self.hp["discount"]
         for record in records:
             self.record_steps += 1
@@ -404,11 +403,11 @@ class SPDL(OffPathStepTeacher, Teacher):
         self._tick()
 
     def episodic_update(self, task: np.ndarray, episodic_return: float, success: bool) -> None:
-        self._step.poll(self.fit_executor)
+        self.poll_deferred()
         self.episodes += 1
         meta, self._meta = self._meta, None
         x = np.asarray(task, dtype=np.float64).reshape(-1) + 0.0
-        key = x.tobytes()
+        key = task_key(x)
         draws = self.draws.get(key)
         if draws:
             row = draws.pop(0)
@@ -431,11 +430,11 @@ class SPDL(OffPathStepTeacher, Teacher):
     # ------------------------------------------------------------------ updates
 
     def _tick(self) -> None:
-        if self._step.due(self.episodes):
+        if self.deferred.due(self.episodes):
             self._install()
         if self._awaiting is not None and self.episodes >= self._awaiting["deadline"]:
             self._resolve(None, f"fallback: no value estimates within {self.hp['value_wait']} episodes")
-        if self._awaiting is None and not self._step.pending and self.steps >= self.next_update_at:
+        if self._awaiting is None and not self.deferred.pending and self.steps >= self.next_update_at:
             self._trigger()
 
     def _trigger(self) -> None:
@@ -465,7 +464,7 @@ class SPDL(OffPathStepTeacher, Teacher):
         return {"update": self._awaiting["update"], "tasks": self._awaiting["tasks"], "obs": self._awaiting["obs"]}
 
     def value_update(self, update: int, values: list[float] | None, source: str | None) -> None:
-        self._step.poll(self.fit_executor)
+        self.poll_deferred()
         if self._awaiting is None or int(update) != self._awaiting["update"]:
             self.stale_value_answers += 1
             return
@@ -488,13 +487,13 @@ class SPDL(OffPathStepTeacher, Teacher):
         self.submitted += 1
         tag = {"update": request["update"], "source": source, "values_from_student": values is not None,
                "episodes": int(len(returns))}
-        self._step.submit(args, self.episodes + self.hp["train_lag"], tag)
+        self.deferred.submit(args, self.episodes + self.hp["train_lag"], tag)
         if self.hp["train_lag"] == 0:
             self._install()
 
     def _install(self) -> None:
-        tag = self._step.tag
-        result = self._step.take(self.fit_executor)
+        tag = self.deferred.tag
+        result = self.take_deferred()
         self._set_distribution(result["mean"], result["chol"])
         self.updates += 1
         self.alpha = float(result["alpha"])
@@ -526,7 +525,7 @@ class SPDL(OffPathStepTeacher, Teacher):
             "awaiting": awaiting,
             "value_source": self.value_source,
             "last_update": self.last_update,
-            "step": self._step.state(),
+            "step": self.deferred.state(),
         }
 
     def _load_state(self, state: Mapping[str, Any]) -> None:
@@ -558,7 +557,7 @@ class SPDL(OffPathStepTeacher, Teacher):
                               "deadline": int(awaiting["deadline"])}
         self.value_source = state["value_source"]
         self.last_update = state["last_update"]
-        self._step.load(state["step"])
+        self.deferred.load(state["step"])
 
     def describe(self) -> dict[str, Any]:
         covariance = self.chol @ self.chol.T
@@ -578,7 +577,7 @@ class SPDL(OffPathStepTeacher, Teacher):
             "next_update_at": self.next_update_at,
             "buffer_size": len(self.buffer),
             "waiting_for_values": self._awaiting is not None,
-            "update_pending": self._step.pending,
+            "update_pending": self.deferred.pending,
             **self.install_waits.describe(),
             "value_source": self.value_source,
             "values_from_student": None if self.last_update is None else bool(self.last_update["values_from_student"]),

@@ -2,8 +2,9 @@
 
 This module owns:
 
-* :func:`require_torch`: the one place that imports the optional torch extra, turning its absence
-  into :class:`TorchUnavailableError` ("teacher 'goal_gan' needs torch: pip install .[torch]");
+* :func:`require_torch` / :func:`torch_available`: the one place that imports the optional torch
+  extra, turning its absence into :class:`TorchUnavailableError` ("teacher 'goal_gan' needs torch:
+  pip install .[torch]"), so the package imports and lists every teacher without torch;
 * seeded randomness without global side effects: :func:`torch_seed` draws a torch seed from a
   teacher's numpy RNG, :func:`make_generator` builds a ``torch.Generator`` from it and
   :func:`generator_state` / :func:`set_generator_state` (de)serialise its state as a uint8 array;
@@ -12,37 +13,25 @@ This module owns:
   generator (Linear layers are built with ``skip_init``, so building one consumes no global RNG);
 * :func:`module_state` / :func:`load_module_state` and :func:`optimizer_state` /
   :func:`load_optimizer_state`: network weights and optimiser state as plain numpy structures that
-  ``teacher_service.state.pack_state`` stores losslessly;
+  ``teacher_service.state.pack_state`` stores losslessly, which is what lets a training step be a
+  pure function of numpy inputs run as a ``deferred.Deferred``;
 * :func:`linear_layers` / :func:`numpy_mlp`: the same MLPs evaluated in numpy from those weights, so
   sampling a task (the request path) never runs torch;
-* :class:`OffPathStep`: one pending pure training step (see below).
+* :func:`mark_fit_worker` / :func:`fit_worker_threads`: the thread policy of training steps.
 
-Off-path training.  A training step is a module-level pure function of numpy inputs (weights,
-optimiser state, data, a seed) returning numpy outputs.  A teacher submits it to its
-``fit_executor`` (the daemon's process pool; inline by default) and installs the result after a
-fixed number of episodes (``train_lag``), waiting for it then if it is not done.  Results therefore
-depend only on the events a teacher saw, never on how fast the step ran; the step's inputs are part
-of the teacher state, so a restored teacher simply submits it again.  Each install is timed into
-the teacher's ``install_waits`` (``base.InstallWaits``, the same record the GMM teachers keep), which
-the teachers' ``describe()`` reports: the wait is what a training step cost the request path.
-
-Threads: torch's intra-op thread count is process-wide, so a teacher never sets it where it
-runs.  On a busy machine torch's thread pool makes these tiny operations 1000x slower (11 ms for
-a 100 x 128 tanh with 2 threads on 2 loaded cores, 6 us with one), so the daemon's fit workers,
-processes that only run such steps, call :func:`mark_fit_worker` and the steps then use one thread
-there (:func:`fit_worker_threads`, which also imports what torch's optimisers would import on the
-first step).  Inline (no pool) a step uses whatever the process has set.
-The thread count does not change the results (a test checks inline against a pool worker).
+Threads: torch's intra-op thread count is process-wide, so a teacher never sets it where it runs.
+Its thread pool makes these tiny operations far slower on a busy machine, so the daemon's fit
+workers, processes that only run such steps, call :func:`mark_fit_worker` and every step calls
+:func:`fit_worker_threads`, which there sets one thread (and imports what torch's optimisers import
+on their first construction, so the first step does not pay for it).  Inline (no pool) a step uses
+whatever the process has set.  The thread count does not change the results.
 """
 
 from __future__ import annotations
 
-from concurrent.futures import Future
 from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
-
-from .base import InstallWaits
 
 TORCH_HINT = "pip install .[torch]"
 _SEED_LIMIT = 2**63 - 1
@@ -82,8 +71,8 @@ def fit_worker_threads() -> None:
     """In a fit worker, run torch on one thread; elsewhere leave the process's setting alone.
 
     In a fit worker it also imports ``torch._dynamo``, which torch's optimisers import on their
-    first construction: 0.7 to 1.2 s on a loaded 2-core machine, which the first training step, and
-    so the first install, would otherwise pay (the daemon calls this when it warms a worker up)."""
+    first construction and which the first training step, and so the first install, would otherwise
+    pay for (the daemon calls this when it warms a worker up)."""
     if _FIT_WORKER:
         import torch
         import torch._dynamo  # noqa: F401  (a dictionary look-up once imported)
@@ -238,88 +227,3 @@ def _to_numpy(value: Any) -> Any:
     if isinstance(value, torch.Tensor):
         return value.detach().cpu().numpy().copy()
     return value
-
-
-# --- off-path training steps --------------------------------------------------------------------
-
-
-class OffPathStepTeacher:
-    """Mixin for a teacher whose deferred work is one :class:`OffPathStep`, ``self._step``, due by
-    its episode count ``self.episodes``: says which unfinished step its next updates would install."""
-
-    def blocking_result(self, episodes: int) -> Future | None:
-        return self._step.blocking(self.episodes + episodes, self.fit_executor)  # type: ignore[attr-defined]
-
-
-class OffPathStep:
-    """At most one pending pure computation ``fn(*args)``, used once ``count >= install_at``.
-
-    ``fn`` must be a module-level function (picklable, for a process pool) of plain numpy/python
-    arguments that does not use global RNG state.  The future is created lazily (``poll``), so a
-    step restored from a snapshot, or created before the daemon hands the teacher its pool, is
-    submitted to the right executor on the teacher's next call.  :meth:`take` times how long it
-    waited for the result into ``waits`` (the owning teacher's ``install_waits``; a record of its
-    own if none is given), which is not part of :meth:`state`.
-    """
-
-    def __init__(self, fn: Callable[..., Any], waits: InstallWaits | None = None):
-        self.fn = fn
-        self.waits = waits if waits is not None else InstallWaits()
-        self.args: tuple | None = None
-        self.install_at = 0
-        self.tag: Any = None
-        self._future: Future | None = None
-
-    @property
-    def pending(self) -> bool:
-        return self.args is not None
-
-    def submit(self, args: tuple, install_at: int, tag: Any = None, executor: Any = None) -> None:
-        """Make ``fn(*args)`` the pending step; it starts now if an ``executor`` is given, else at
-        the next :meth:`poll`."""
-        if self.pending:
-            raise RuntimeError("a step is already pending; take() it first")
-        self.args, self.install_at, self.tag = tuple(args), int(install_at), tag
-        self._future = None
-        if executor is not None:
-            self.poll(executor)
-
-    def poll(self, executor: Any) -> None:
-        """Submit the pending step if it has not been yet."""
-        if self.args is not None and self._future is None:
-            try:
-                self._future = executor.submit(self.fn, *self.args)
-            except Exception as exc:  # e.g. a broken pool: take() computes the step inline
-                self._future = Future()
-                self._future.set_exception(exc)
-
-    def due(self, count: int) -> bool:
-        return self.args is not None and count >= self.install_at
-
-    def blocking(self, count: int, executor: Any) -> Future | None:
-        """The step's future if it is due by ``count`` and not finished yet, else None."""
-        if not self.due(count):
-            return None
-        self.poll(executor)
-        return None if self._future.done() else self._future
-
-    def take(self, executor: Any) -> Any:
-        """The step's result (waiting for it if needed, the wait timed into ``waits``); the step is no
-        longer pending after this."""
-        self.poll(executor)
-        args, future = self.args, self._future
-        self.args, self._future = None, None
-        # A broken or shut-down pool fails the future: the step is pure, so it is then computed here.
-        return self.waits.result(future, lambda: self.fn(*args))
-
-    def state(self) -> dict[str, Any] | None:
-        if self.args is None:
-            return None
-        return {"args": list(self.args), "install_at": self.install_at, "tag": self.tag}
-
-    def load(self, state: Mapping[str, Any] | None) -> None:
-        self.args, self._future, self.install_at, self.tag = None, None, 0, None
-        if state is not None:
-            self.args = tuple(state["args"])
-            self.install_at = int(state["install_at"])
-            self.tag = state["tag"]

@@ -1,4 +1,4 @@
-"""ALP-GMM: ALP from the 1-NN history, the logarithmic 1-NN index, AIC selection, sampling, state."""
+"""ALP-GMM: ALP from the 1-NN history, AIC selection, sampling, state."""
 
 from __future__ import annotations
 
@@ -14,8 +14,8 @@ from teacher_service.state import pack_state, state_digest, unpack_state
 from teacher_service.teachers import HyperparameterError, make_teacher
 from teacher_service.testing import drive as run
 from teacher_service.testing import improving_return as synthetic_return
-from teacher_service.teachers.alp_gmm import (ALPGMM, GMMFit, NearestNeighbourIndex, fit_gmm_by_aic,
-                                              proportional_choice)
+from teacher_service.teachers.alp_gmm import ALPGMM
+from teacher_service.teachers.gmm import GMMFit, fit_gmm_by_aic
 
 STUMPS = BUILTIN_SPACES["stump_tracks"]
 UNIT = TaskSpace(names=("x", "y"), low=(0.0, 0.0), high=(1.0, 1.0))
@@ -83,61 +83,7 @@ def test_negative_zero_is_the_same_task():
     assert teacher.describe()["distinct_tasks"] == 1
 
 
-# --- the 1-NN index -----------------------------------------------------------------------------
-
-
-@pytest.mark.parametrize("ndim,buffer_size,merge_ratio", [(2, 256, 8), (3, 16, 1), (5, 8, 2)])
-def test_nearest_neighbour_matches_brute_force(ndim, buffer_size, merge_ratio):
-    rng = np.random.default_rng(ndim)
-    points = rng.random((3000, ndim))
-    index = NearestNeighbourIndex(ndim, buffer_size, merge_ratio)
-    for i, p in enumerate(points):
-        if i and i % 7 == 0:
-            query = rng.random(ndim)
-            distances = np.linalg.norm(points[:i] - query, axis=1)
-            found, distance = index.nearest(query)
-            assert found == int(np.argmin(distances))
-            assert distance == pytest.approx(distances.min(), rel=1e-12, abs=1e-15)
-        assert index.add(p) == i
-    assert len(index) == len(points)
-    np.testing.assert_array_equal(index.points, points)
-
-
-def test_index_layout_stays_logarithmic_and_from_points_rebuilds_it():
-    rng = np.random.default_rng(0)
-    points = rng.random((20_000, 2))
-    index = NearestNeighbourIndex(2, buffer_size=64, merge_ratio=2)
-    most_trees = 0
-    for p in points:
-        index.add(p)
-        most_trees = max(most_trees, len(index.tree_ranges))
-    ranges = index.tree_ranges
-    # Contiguous, oldest largest, covering everything but a partial buffer.
-    assert ranges[0][0] == 0 and all(a[1] == b[0] for a, b in zip(ranges, ranges[1:]))
-    assert len(points) - ranges[-1][1] < 64
-    assert most_trees <= 2 * np.log2(len(points) / 64) + 1
-    rebuilt = NearestNeighbourIndex.from_points(points, 2, buffer_size=64, merge_ratio=2)
-    assert rebuilt.tree_ranges == ranges
-    for query in rng.random((50, 2)):
-        assert rebuilt.nearest(query) == index.nearest(query)
-
-
-def test_nearest_neighbour_ties_go_to_the_most_recent_point():
-    index = NearestNeighbourIndex(2, buffer_size=4)
-    for p in ([0.0, 0.0], [1.0, 1.0], [0.0, 0.0], [5.0, 5.0]):  # the 4th add turns these into a tree
-        index.add(np.array(p))
-    index.add(np.array([1.0, 1.0]))  # in the buffer, equal to index 1 in the tree
-    assert index.nearest(np.array([1.0, 1.0])) == (4, 0.0)
-    index.add(np.array([1.0, 1.0]))
-    assert index.nearest(np.array([1.1, 1.0]))[0] == 5
-
-
-def test_empty_index_refuses_queries():
-    with pytest.raises(ValueError):
-        NearestNeighbourIndex(2).nearest(np.zeros(2))
-
-
-# --- GMM fitting and choice ---------------------------------------------------------------------
+# --- GMM fitting and sampling -------------------------------------------------------------------
 
 
 CENTRES = np.array([[0.0, 0.0, 0.0], [10.0, 0.0, 5.0], [0.0, 10.0, 10.0]])
@@ -168,15 +114,6 @@ def test_fit_is_a_pure_function_of_data_and_seed():
         np.testing.assert_array_equal(getattr(a, field), getattr(b, field))
     assert a.aic == b.aic
     assert fit_gmm_by_aic(data[:3], 10, seed=0).k <= 3  # k never exceeds the number of rows
-
-
-def test_proportional_choice_frequencies_and_zero_weights():
-    rng = np.random.default_rng(0)
-    picks = np.bincount([proportional_choice(np.array([0.0, 1.0, 3.0]), rng) for _ in range(8000)], minlength=3)
-    assert picks[0] == 0
-    assert picks[2] / picks.sum() == pytest.approx(0.75, abs=0.02)
-    uniform = np.bincount([proportional_choice(np.zeros(4), rng) for _ in range(8000)], minlength=4)
-    assert uniform.min() > 1800
 
 
 def _install(teacher: ALPGMM, alps: list[float]) -> np.ndarray:

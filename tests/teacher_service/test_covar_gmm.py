@@ -12,7 +12,7 @@ from teacher_service.state import pack_state, state_digest, unpack_state
 from teacher_service.teachers import HyperparameterError, make_teacher
 from teacher_service.testing import drive as run
 from teacher_service.testing import improving_return as synthetic_return
-from teacher_service.teachers.alp_gmm import GMMFit, fit_gmm_by_aic
+from teacher_service.teachers.gmm import GMMFit, fit_gmm_by_aic
 from teacher_service.teachers.covar_gmm import CovarGMM
 
 STUMPS = BUILTIN_SPACES["stump_tracks"]

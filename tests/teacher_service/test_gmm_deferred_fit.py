@@ -73,3 +73,47 @@ def test_a_snapshot_taken_while_a_fit_is_pending_continues_identically(name):
 def test_fit_lag_must_be_shorter_than_a_batch(name):
     with pytest.raises(HyperparameterError, match="fit_lag"):
         build(name, fit_lag=40)
+
+
+class CountingExecutor:
+    def __init__(self, inner):
+        self.inner, self.calls = inner, 0
+
+    def submit(self, fn, *args):
+        self.calls += 1
+        return self.inner.submit(fn, *args)
+
+
+@pytest.mark.parametrize("name", ["alp_gmm", "covar_gmm"])
+def test_a_restored_pending_fit_starts_on_the_executor_given_after_the_restore(name):
+    original = build(name, fit_lag=15)
+    for i in range(85):
+        step(original, i)
+    restored = build(name, fit_lag=15)
+    restored.load_state_dict(unpack_state(pack_state(original.state_dict())))
+    with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) as pool:
+        restored.fit_executor = CountingExecutor(pool)  # as the daemon does, after loading
+        assert np.array_equal(step(original, 85), step(restored, 85))
+        assert restored.fit_executor.calls == 1  # started by the first call, not at its install
+        restored.fit_executor.inner.submit(int).result()  # the one worker has finished the fit
+        assert restored.blocking_result(9) is None
+        for i in range(86, 100):
+            assert np.array_equal(step(original, i), step(restored, i))
+    assert restored.fit_executor.calls == 1 and restored.n_fits == original.n_fits == 2
+
+
+@pytest.mark.parametrize("name", ["alp_gmm", "covar_gmm"])
+def test_a_snapshot_in_the_earlier_pending_fit_layout_still_restores(name):
+    """State dirs written before the Deferred layout kept a pending fit as {data, seed, install_at}."""
+    live = build(name, fit_lag=7)
+    for i in range(43):
+        step(live, i)
+    state = unpack_state(pack_state(live.state_dict()))
+    pending = state["pending_fit"]
+    data, max_k, seed = pending["args"]
+    assert max_k == 4
+    state["pending_fit"] = {"data": data, "seed": seed, "install_at": pending["install_at"]}
+    restored = build(name, fit_lag=7)
+    restored.load_state_dict(state)
+    assert [step(restored, i).tolist() for i in range(43, 120)] == [step(live, i).tolist() for i in range(43, 120)]
+    assert state_digest(restored.state_dict()) == state_digest(live.state_dict())

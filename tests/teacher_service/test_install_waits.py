@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from teacher_service.state import pack_state, state_digest, unpack_state
-from teacher_service.teachers.base import SLOW_INSTALL_MS, InstallWaits
+from teacher_service.teachers.deferred import SLOW_INSTALL_MS, InstallWaits
 from teacher_service.testing import SlowExecutor, build_teacher, drive, drive_binary
 
 DELAY_S = 0.05  # every result comes back at least this late
@@ -98,6 +98,7 @@ def test_gmm_refits_record_their_install_waits(name):
     teacher = build()
     tasks = _slow_run(teacher, run)
     assert teacher.n_fits == 3 and teacher.describe()["fit_pending"]
+    assert teacher.deferred.waits is teacher.install_waits  # one record, shared with the deferred fit
     _check_every_install_waited(teacher, teacher.n_fits)
     _check_same_run_and_not_in_the_state(teacher, tasks, build, run)
     before = teacher.describe()
@@ -135,5 +136,5 @@ def test_neural_training_steps_record_their_install_waits(name):
     teacher = build()
     tasks = _slow_run(teacher, run)
     _check_every_install_waited(teacher, _neural_installs(teacher))
-    assert teacher._step.waits is teacher.install_waits  # one record, shared with the off-path step
+    assert teacher.deferred.waits is teacher.install_waits  # one record, shared with the deferred step
     _check_same_run_and_not_in_the_state(teacher, tasks, build, run)

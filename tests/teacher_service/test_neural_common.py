@@ -9,7 +9,7 @@ import multiprocessing
 import subprocess
 import sys
 import time
-from concurrent.futures import Future, ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -27,7 +27,7 @@ from teacher_service.store import DaemonStore  # noqa: E402
 from teacher_service.testing import SlowExecutor
 from teacher_service.teachers import TEACHERS  # noqa: E402
 from teacher_service.teachers import torch_utils as tu  # noqa: E402
-from teacher_service.teachers.torch_utils import OffPathStep, TorchUnavailableError  # noqa: E402
+from teacher_service.teachers.torch_utils import TorchUnavailableError  # noqa: E402
 from teacher_service.testing import build_teacher, drive_binary  # noqa: E402
 
 NEURAL = ("goal_gan", "setter_solver", "spdl")
@@ -161,33 +161,7 @@ def test_numpy_mlp_matches_the_torch_module():
     np.testing.assert_allclose(got, expected, rtol=1e-5, atol=1e-6)
 
 
-# --- off-path steps -----------------------------------------------------------------------------
-
-
-def _double(x):
-    return 2 * x
-
-
-class BrokenExecutor:
-    def submit(self, fn, *args):
-        future: Future = Future()
-        future.set_exception(RuntimeError("pool is gone"))
-        return future
-
-
-def test_off_path_step_is_due_at_its_install_count_and_survives_a_broken_pool():
-    step = OffPathStep(_double)
-    step.submit((21,), install_at=5, tag="t")  # not started: no executor yet
-    assert step.pending and not step.due(4) and step.due(5)
-    restored = OffPathStep(_double)
-    restored.load(unpack_state(pack_state(step.state())))
-    assert restored.tag == "t" and restored.install_at == 5
-    assert restored.take(BrokenExecutor()) == 42  # computed inline instead
-    assert not restored.pending and restored.state() is None
-    with pytest.raises(RuntimeError, match="already pending"):
-        step.submit((1,), 6)
-
-
+# --- off-path steps (the primitive itself: test_deferred.py) ------------------------------------
 
 
 def test_runs_do_not_depend_on_where_or_how_fast_the_steps_run():
