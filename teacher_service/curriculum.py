@@ -19,17 +19,28 @@ to its log first; replaying the same events on a fresh curriculum rebuilds the s
 includes what comes from outside the curriculum: a teacher that waits for the student's value
 estimates (SPDL) publishes :meth:`value_request`, and the answer the daemon obtained is applied as
 a ``values`` event, so a replay sees the same estimates without asking anyone.
+
+The event API is the whole surface a host (the daemon, ``LocalTeacher``) needs: one ``*_event``
+method per kind of request builds the event or says there is nothing to apply,
+:meth:`blocking_result` says whether applying a report now would wait for a deferred result,
+:meth:`value_request_id` / :meth:`value_request` say which value estimates the teacher waits for,
+and :meth:`use_fit_executor` / :meth:`teacher_state` are the only other ways in to the teacher.
+A host decodes, logs, applies and encodes; it never reaches into the teacher.  Bad requests raise
+protocol errors (:class:`UnknownTaskError` is an ``UNKNOWN_TASK``; a
+:class:`CurriculumConfigError` becomes one through :meth:`CurriculumConfigError.protocol_error`).
 """
 
 from __future__ import annotations
 
 from collections import deque
+from concurrent.futures import Future
 from dataclasses import dataclass, field
 from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from protocol.messages import MONITOR_REPORTS, CreateSpec, EpisodeReport, MonitorReport
+from protocol.errors import InvalidConfig, TeacherError, UnknownTask, UnknownTeacher
+from protocol.messages import MONITOR_REPORTS, CreateSpec, EpisodeReport, MonitorReport, StepRecord
 
 from .knowledge import ExpertKnowledge, KnowledgeLevel
 from .rugged import RuggedTransform
@@ -48,10 +59,13 @@ class CurriculumConfigError(ValueError):
         super().__init__(message)
         self.unknown_teacher = unknown_teacher
 
+    def protocol_error(self) -> TeacherError:
+        """The same error as the protocol names it (UNKNOWN_TEACHER or INVALID_CONFIG)."""
+        return (UnknownTeacher if self.unknown_teacher else InvalidConfig)(str(self))
 
-class UnknownTaskError(KeyError):
-    def __str__(self) -> str:
-        return str(self.args[0])
+
+class UnknownTaskError(UnknownTask):
+    """A report or release names a task that is not pending; nothing was changed."""
 
 
 @dataclass
@@ -157,6 +171,30 @@ class Curriculum:
                 expired.append(task_id)
         return {"op": "expire", "task_ids": expired} if expired else None
 
+    @staticmethod
+    def steps_event(client: str, seq: int, records: Sequence[StepRecord]) -> dict[str, Any]:
+        """The event for a batch of per-step records (observations as plain floats, as on the wire)."""
+        wire = []
+        for record in records:
+            r = record.to_wire()
+            if r["obs"] is not None:
+                r["obs"] = [float(v) for v in r["obs"]]
+            wire.append(r)
+        return {"op": "steps", "client": client, "seq": seq, "records": wire}
+
+    @staticmethod
+    def values_event(update: int, values: Sequence[float] | None, client: str | None) -> dict[str, Any]:
+        """The event answering value request ``update``: the student's estimates, or None when no
+        student answered (the teacher then falls back to average returns)."""
+        return {"op": "values", "update": int(update),
+                "values": None if values is None else [float(v) for v in values],
+                "client": client if values is not None else None}
+
+    def blocking_result(self, n_reports: int) -> Future | None:
+        """The deferred result (a model fit, a training step) that applying ``n_reports`` more
+        episodes now would wait for, or None: a host holds such a report back until it is ready."""
+        return self.teacher.blocking_result(n_reports)
+
     def apply(self, event: Mapping[str, Any]) -> Any:
         """Apply one logged event; returns the sampled tasks for a sample event."""
         kind = event["op"]
@@ -220,6 +258,11 @@ class Curriculum:
 
     # ------------------------------------------------------------------------------ views
 
+    def value_request_id(self) -> int | None:
+        """The update id of the value estimates the teacher waits for, or None (cheap: no arrays)."""
+        request = self.teacher.value_request() if self.teacher.needs_steps else None
+        return None if request is None else int(request["update"])
+
     def value_request(self) -> dict[str, Any] | None:
         """The student value estimates the teacher waits for (see Teacher.value_request), or None;
         its tasks are given as env parameters (through the rugged transform if any)."""
@@ -230,6 +273,19 @@ class Curriculum:
         if self.rugged is not None:
             tasks = np.array([self.rugged(t) for t in tasks]).reshape(tasks.shape)
         return {"update": int(request["update"]), "tasks": tasks, "obs": list(request["obs"])}
+
+    def use_fit_executor(self, executor: Any) -> None:
+        """Where the teacher sends its expensive pure computations (the daemon's fit-worker pool)."""
+        self.teacher.fit_executor = executor
+
+    @property
+    def requires(self) -> tuple[str, ...]:
+        """The optional extras the teacher needs (e.g. ``("torch",)``)."""
+        return tuple(self.teacher.requires)
+
+    def teacher_state(self) -> dict[str, Any]:
+        """The teacher's own book-keeping, for monitoring (``Teacher.describe``)."""
+        return self.teacher.describe()
 
     def reports_since(self, episode: int) -> list[MonitorReport]:
         """The recent reports applied after the first ``episode`` episodes (at most MONITOR_REPORTS)."""

@@ -5,8 +5,9 @@ A teacher with deferred work (a GMM refit, a neural training step: see
 which keeps runs deterministic. A client that reports faster than the work runs would make that
 install wait, and the daemon would wait with it, holding its lock, so every other request (samples
 of the same curriculum, other curricula) would stall too. Instead the daemon hands such a report to
-:class:`HeldReports`: a small thread pool waits for the result, off the lock, then answers the
-report the normal way. Only the client whose report needs the result waits; sampling goes on.
+:class:`HeldReports`: a small thread pool waits for the result, off the lock, then runs the
+daemon's answer, which applies the already decoded request and replies. Only the client whose
+report needs the result waits; sampling goes on.
 """
 
 from __future__ import annotations

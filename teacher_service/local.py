@@ -1,7 +1,7 @@
 """``LocalTeacher``: an in-process curriculum with the same methods as ``protocol.TeacherClient``.
 
 A training loop written against ``sample_task`` / ``report_episode`` / ``flush`` runs unchanged with
-a remote teacher or with this one.  Both share the buffering logic (``protocol.client.BufferedTeacher``)
+a remote teacher or with this one.  Both share the buffering logic (``protocol.buffered.BufferedTeacher``)
 and feed the same events to a :class:`Curriculum`, so for the same seed and the same calls they
 produce the same tasks.
 
@@ -19,11 +19,10 @@ from typing import Any, Callable, Iterable, Mapping, Sequence
 
 import numpy as np
 
-from protocol.client import BufferedTeacher
-from protocol.errors import InvalidConfig, UnknownTask, UnknownTeacher
+from protocol.buffered import BufferedTeacher
 from protocol.messages import CreateSpec, EpisodeReport, StepRecord
 
-from .curriculum import Curriculum, CurriculumConfigError, UnknownTaskError
+from .curriculum import Curriculum, CurriculumConfigError
 
 log = logging.getLogger(__name__)
 ValueEstimator = Callable[[np.ndarray, list], Sequence[float]]
@@ -41,23 +40,10 @@ class LocalTeacher(BufferedTeacher):
         try:
             self.curriculum = Curriculum(name, spec)
         except CurriculumConfigError as exc:
-            raise (UnknownTeacher if exc.unknown_teacher else InvalidConfig)(str(exc)) from None
-        self._init_steps()
-
-    def _init_steps(self) -> None:
+            raise exc.protocol_error() from None
         self._step_seq = 0
         self._value_estimator: ValueEstimator | None = None
         self.value_failures = 0
-
-    @classmethod
-    def from_curriculum(cls, curriculum: Curriculum, client_id: str = "local", report_batch_size: int = 1,
-                        prefetch: int = 0) -> "LocalTeacher":
-        """Drive an existing curriculum object (e.g. one rebuilt from a daemon's log)."""
-        self = cls.__new__(cls)
-        BufferedTeacher.__init__(self, client_id, report_batch_size, prefetch)
-        self.curriculum = curriculum
-        self._init_steps()
-        return self
 
     def _space_names(self) -> tuple[str, ...]:
         return self.curriculum.space.names
@@ -67,19 +53,13 @@ class LocalTeacher(BufferedTeacher):
         return tasks if event is None else self.curriculum.apply(event)
 
     def _send_report(self, seq: int, reports: list[EpisodeReport]) -> None:
-        try:
-            event = self.curriculum.report_event(self.client_id, seq, reports)
-        except UnknownTaskError as exc:
-            raise UnknownTask(str(exc)) from None
+        event = self.curriculum.report_event(self.client_id, seq, reports)
         if event is not None:
             self.curriculum.apply(event)
             self._answer_values()
 
     def _send_release(self, task_ids: list[int]) -> int:
-        try:
-            event = self.curriculum.release_event(self.client_id, task_ids)
-        except UnknownTaskError as exc:
-            raise UnknownTask(str(exc)) from None
+        event = self.curriculum.release_event(self.client_id, task_ids)
         if event is None:
             return 0
         self.curriculum.apply(event)
@@ -87,15 +67,12 @@ class LocalTeacher(BufferedTeacher):
 
     def report_steps(self, records: Iterable[StepRecord | Mapping[str, Any]]) -> None:
         """Apply per-step records (for teachers that use them), as the daemon does."""
-        wire = [(r if isinstance(r, StepRecord) else StepRecord(int(r["task_id"]), float(r["reward"]),
-                                                              bool(r["done"]), r.get("obs"))).to_wire()
-                for r in records]
-        if not wire:
+        batch = [r if isinstance(r, StepRecord) else StepRecord(int(r["task_id"]), float(r["reward"]),
+                                                                bool(r["done"]), r.get("obs"))
+                 for r in records]
+        if not batch:
             return
-        for r in wire:
-            if r["obs"] is not None:
-                r["obs"] = [float(v) for v in r["obs"]]
-        self.curriculum.apply({"op": "steps", "client": self.client_id, "seq": self._step_seq, "records": wire})
+        self.curriculum.apply(self.curriculum.steps_event(self.client_id, self._step_seq, batch))
         self._step_seq += 1
         self._answer_values()
 
@@ -121,8 +98,7 @@ class LocalTeacher(BufferedTeacher):
                 values = None
                 self.value_failures += 1
                 log.warning("value estimator failed (%s); the teacher falls back to average returns", exc)
-        self.curriculum.apply({"op": "values", "update": request["update"], "values": values,
-                               "client": self.client_id if values is not None else None})
+        self.curriculum.apply(self.curriculum.values_event(request["update"], values, self.client_id))
 
     def describe(self) -> dict[str, Any]:
         return self.curriculum.describe()

@@ -153,3 +153,26 @@ def test_a_failing_value_function_is_an_error_reply_and_the_teacher_falls_back(d
         client.create("spdl", "stump_tracks", "none", hyperparameters=hp, seed=1)
         train(client, 8)
         assert train_until_updated(client)["value_source"] == "fallback: no student answered"
+
+
+def test_a_curriculum_deleted_and_created_again_is_asked_for_values_again(daemon_in_process):
+    """The daemon remembers which value request it already asked per curriculum name; a new
+    curriculum under a deleted one's name starts afresh (its first update id is the same)."""
+    pytest.importorskip("torch")
+    asked = []
+
+    def value_fn(tasks, obs):
+        asked.append(len(tasks))
+        return np.zeros(len(tasks))
+
+    hp = {"n_offset": 50, "n_step": 10**6, "value_wait": 1000, "train_lag": 0}
+    with TeacherClient("spdl-again", connect=daemon_in_process.endpoint,
+                       namespace=daemon_in_process.options.namespace, client_id="again") as client:
+        client.wait_until_ready(10)
+        client.serve_value_estimator(value_fn)
+        for round_ in (1, 2):
+            client.create("spdl", "stump_tracks", "none", hyperparameters=hp, seed=round_)
+            train(client, 6)
+            state = train_until_updated(client)
+            assert state["value_source"] == "student again" and len(asked) == round_
+            client.delete()

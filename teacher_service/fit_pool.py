@@ -1,0 +1,90 @@
+"""The daemon's fit workers: a process pool where teachers' expensive pure computations run.
+
+GMM refits and neural training steps are pure functions of their inputs, so a teacher may send them
+to its ``fit_executor`` and install the result a fixed number of episodes later (see
+``teachers.deferred``).  :class:`FitWorkerPool` is that executor for every curriculum of a daemon:
+``workers`` spawned processes that import scikit-learn (and torch, once a neural teacher is
+created) ahead of their first job, run one torch thread each at a lower scheduling priority than
+the daemon, and exit by themselves when the daemon dies without shutting them down (SIGKILL).
+
+``workers=0`` gives no pool: teachers then keep their inline executor.
+"""
+
+from __future__ import annotations
+
+import logging
+import multiprocessing
+import os
+import threading
+import time
+from concurrent.futures import ProcessPoolExecutor
+from typing import Any
+
+log = logging.getLogger(__name__)
+
+FIT_WORKER_NICENESS = 5
+
+
+class FitWorkerPool:
+    def __init__(self, workers: int):
+        if workers < 0:
+            raise ValueError(f"fit workers must be >= 0, got {workers}")
+        self.workers = workers
+        self.executor: ProcessPoolExecutor | None = None
+        self._torch_warm = False
+
+    def start(self) -> "FitWorkerPool":
+        if self.workers > 0 and self.executor is None:
+            self.executor = ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("spawn"),
+                                                initializer=init_fit_worker, initargs=(os.getpid(),))
+            self.executor.submit(_warm_up_sklearn)  # import scikit-learn now, not at the first refit
+        return self
+
+    def attach(self, curriculum: Any) -> None:
+        """Make ``curriculum``'s teacher send its deferred work here (nothing without a pool)."""
+        if self.executor is None:
+            return
+        curriculum.use_fit_executor(self.executor)
+        if "torch" in curriculum.requires and not self._torch_warm:
+            try:
+                self.executor.submit(_warm_up_torch)  # import torch there before the first step
+                self._torch_warm = True
+            except Exception:  # a broken pool: the teacher's deferred results then compute inline
+                log.exception("could not warm up a fit worker")
+
+    def shutdown(self) -> None:
+        if self.executor is not None:
+            self.executor.shutdown(wait=False, cancel_futures=True)
+            self.executor = None
+
+
+def init_fit_worker(daemon_pid: int) -> None:
+    """Runs in every fit worker: neural teachers' steps use one torch thread there, and the worker
+    yields the CPU to the daemon's request handling (a lower scheduling priority)."""
+    from .teachers.torch_utils import mark_fit_worker
+
+    mark_fit_worker()
+    try:
+        os.nice(FIT_WORKER_NICENESS)
+    except (AttributeError, OSError):  # not on this platform, or not allowed
+        pass
+    # The daemon's pid is passed in: it may already be gone by the time this worker has started.
+    threading.Thread(target=_exit_with_parent, args=(daemon_pid,), name="tma-parent-watch", daemon=True).start()
+
+
+def _exit_with_parent(parent: int) -> None:
+    """A daemon killed with SIGKILL cannot shut its pool down: its workers notice and exit."""
+    while os.getppid() == parent:
+        time.sleep(0.5)
+    os._exit(0)
+
+
+def _warm_up_sklearn() -> None:
+    from .teachers import gmm  # noqa: F401  (imports scikit-learn in the worker)
+
+
+def _warm_up_torch() -> None:
+    from .teachers.torch_utils import fit_worker_threads, torch_available
+
+    if torch_available():
+        fit_worker_threads()
