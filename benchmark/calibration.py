@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-SUCCESS_RETURN = 230.0
+from protocol.benchmark import STUMP_TRACKS, SUCCESS_THRESHOLD, TEST_GRID_POINTS
 
 
 def evaluate(tasks: list[dict[str, float]], seeds: int) -> list[dict]:
@@ -49,15 +49,17 @@ def plot(rows: list[dict], path: Path) -> None:
     for r in rows:
         grid[spacings.index(r["obstacle_spacing"]), heights.index(r["stump_height"])] = r["mean_return"]
     fig, ax = plt.subplots(figsize=(6.4, 5.0))
-    image = ax.imshow(grid, origin="lower", cmap="viridis", vmin=-150, vmax=350, aspect="auto",
+    vmin, vmax = STUMP_TRACKS.reward_range
+    image = ax.imshow(grid, origin="lower", cmap="viridis", vmin=vmin, vmax=vmax, aspect="auto",
                       extent=(heights[0], heights[-1], spacings[0], spacings[-1]))
     if len(heights) > 1 and len(spacings) > 1:
-        ax.contour(heights, spacings, grid, levels=[SUCCESS_RETURN], colors="white", linewidths=1.5)
+        ax.contour(heights, spacings, grid, levels=[SUCCESS_THRESHOLD], colors="white", linewidths=1.5)
     fig.colorbar(image, ax=ax, label="mean episodic return")
     ax.set_xlabel("stump height (mean)")
     ax.set_ylabel("obstacle spacing")
-    mastered = sum(r["mean_return"] > SUCCESS_RETURN for r in rows)
-    ax.set_title(f"Scripted gait, classic bipedal: {mastered}/{len(rows)} tasks above 230 (white line)")
+    mastered = sum(r["mean_return"] > SUCCESS_THRESHOLD for r in rows)
+    ax.set_title(f"Scripted gait, classic bipedal: {mastered}/{len(rows)} tasks above {SUCCESS_THRESHOLD:g} "
+                 "(white line)")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -70,26 +72,26 @@ def main(argv: list[str] | None = None) -> int:
                         help="use a points x points sub-grid of the test set (default: all 100 tasks)")
     parser.add_argument("--out", default="runs/calibration")
     args = parser.parse_args(argv)
-    if args.seeds < 1 or (args.points is not None and not 1 <= args.points <= 10):
-        parser.error("--seeds must be >= 1 and --points in 1..10")
+    if args.seeds < 1 or (args.points is not None and not 1 <= args.points <= TEST_GRID_POINTS):
+        parser.error(f"--seeds must be >= 1 and --points in 1..{TEST_GRID_POINTS}")
     from env_service.test_sets import load_test_set
 
     tasks = load_test_set("stump_tracks", 1)
     if args.points is not None:
         heights = sorted({t["stump_height"] for t in tasks})
         spacings = sorted({t["obstacle_spacing"] for t in tasks})
-        keep_h = {heights[i] for i in np.linspace(0, 9, args.points).round().astype(int)}
-        keep_s = {spacings[i] for i in np.linspace(0, 9, args.points).round().astype(int)}
+        keep_h = {heights[i] for i in np.linspace(0, len(heights) - 1, args.points).round().astype(int)}
+        keep_s = {spacings[i] for i in np.linspace(0, len(spacings) - 1, args.points).round().astype(int)}
         tasks = [t for t in tasks if t["stump_height"] in keep_h and t["obstacle_spacing"] in keep_s]
     rows = evaluate(tasks, args.seeds)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    mastered = sum(r["mean_return"] > SUCCESS_RETURN for r in rows)
+    mastered = sum(r["mean_return"] > SUCCESS_THRESHOLD for r in rows)
     summary = {"policy": "scripted_gait", "body": "classic_bipedal", "seeds": args.seeds, "tasks": rows,
                "percent_mastered": 100.0 * mastered / len(rows)}
     (out / "calibration.json").write_text(json.dumps(summary, indent=2))
     plot(rows, out / "calibration.png")
-    print(f"{mastered}/{len(rows)} test tasks above {SUCCESS_RETURN:g}; wrote {out}/calibration.json and .png")
+    print(f"{mastered}/{len(rows)} test tasks above {SUCCESS_THRESHOLD:g}; wrote {out}/calibration.json and .png")
     return 0
 
 

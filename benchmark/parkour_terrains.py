@@ -27,11 +27,12 @@ CREEPERS = {"creepers_height": 1.5, "creepers_spacing": 2.0}
 
 def tracks(per_box: int, seed: int) -> dict[str, list[dict]]:
     from env_service.parkour import terrain
-    from env_service.parkour.tasks import CPPN_BOXES, validate_task
+    from env_service.parkour.tasks import validate_task
+    from protocol.benchmark import PARKOUR_CPPN_BOXES
 
     rng = np.random.default_rng(seed)
     out = {}
-    for box, limits in CPPN_BOXES.items():
+    for box, limits in PARKOUR_CPPN_BOXES.items():
         rows = []
         for _ in range(per_box):
             theta = [float(rng.uniform(lo, hi)) for lo, hi in limits]

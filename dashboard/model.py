@@ -37,8 +37,9 @@ import math
 from collections import deque
 from typing import Any, Iterable, Mapping, Sequence
 
+from protocol.benchmark import SUCCESS_THRESHOLD  # the daemon's rule for run-log episodes logged without one
+
 RECENT_WINDOW = 100  # episodes behind a run log's success rate and mean return (the daemon's window)
-SUCCESS_THRESHOLD = 230.0  # the daemon's default rule, for run-log episodes logged without one
 MAX_FRAME_REPORTS = 256
 SCALAR_TYPES = (bool, int, float, str)
 

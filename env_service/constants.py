@@ -44,7 +44,6 @@ LIDAR_SPREAD = 1.5  # radians from straight down (ray 0) towards ahead
 MAX_EPISODE_STEPS = 2000
 INITIAL_RANDOM = 5.0  # newtons of random horizontal push on the head at spawn (for one step)
 FALL_REWARD = -100.0
-SUCCESS_RETURN = 230.0
 TORQUE_PENALTY = 0.00035
 
 # Collision filtering: walker parts only touch the terrain, never each other.

@@ -1,8 +1,15 @@
-"""A scripted walking gait for classic_bipedal (calibration: the walker can walk) and the stump limit.
+"""A scripted walking gait for classic_bipedal: the reference policy of the Stump Tracks calibration.
 
-``ScriptedGait()`` is a policy: call it with a 24-value classic_bipedal observation, get 4 actions.
-It is a three-phase state machine over the legs' roles (one swings, the other stands), with PD
-control of joint-angle targets read from the observation:
+``ScriptedGait()`` is a stateful policy: call it with a 24-value classic_bipedal observation to get
+4 actions in [-1, 1], and call ``reset()`` at the start of every episode. ``run_episode(env, seed,
+task)`` plays one episode on a classic_bipedal StumpTracksEnv and returns its summary (return,
+steps, x, terminated, truncated, success, fell). ``GaitParams`` holds every gain and target
+(:data:`DEFAULT` is the tuned set); keyword overrides replace single fields. The gait is tuned for
+flat ground: it crosses a track without stumps with a successful return for most seeds (the
+tests check three), and it never learned to clear an obstacle.
+
+The policy is a three-phase state machine over the legs' roles (one swings, the other stands),
+with PD control of joint-angle targets read from the observation:
 
     SWING  swing hip -> far forward, swing knee tucked; the stance knee bends gradually, which puts
            the stance foot behind the hips so the body tips forward.  Ends when the stance hip has
@@ -16,29 +23,10 @@ control of joint-angle targets read from the observation:
 
 Always on: both hips level the hull (pitch and pitch rate, with a nose-up target when faster than
 ``v_ref``), both knees damp the hull's vertical speed, and the result is scaled and clipped to
-[-1, 1].  Same ideas as Gymnasium's BipedalWalker heuristic (state machine, PD targets, hull-level
-feedback); the phases, the speed regulation and all numbers here are our own.
-
-What was fixed.  Our first version (the usual heuristic recipe, stance knee starting almost
-straight) stalled from our spawn: the stance hip starts below its threshold, so it went straight to
-REACH, the reaching foot could not get down to the ground, and the walker stood and drifted back
-(this gait with ``start_knee=-0.1`` still falls over backwards within about 110 steps).  Starting
-with the stance knee bent (``start_knee``) is what gets it going; the gains were then retuned for our
-solver (8 substeps x 25 iterations, stiff joints) by the search below, which also removed a speed
-runaway that made earlier versions fall after 10-20 m.  The speed-feedback terms (``k_place``,
-``k_lean``) ended up small: on flat ground the gait works without them.  Nothing in the physics or
-the spawn was changed.  The numbers in :data:`DEFAULT` came from a
-seeded random search in stages (perturb a few parameters, keep the change if the objective over
-flat-ground episodes improves: seeds 0-31, then 200-239, obstacle_spacing cycling 6, 3, 1, 0; the
-objective is the mean return minus a penalty for finishing after 1300 steps, so that the gait keeps a
-margin to the 2000-step cap).  On 200 held-out seeds (100-179 and 300-419, same tasks) it crossed
-196 times, with returns 313.7 to 315.0 in at most 1595 steps (median about 1540); the 4 failures
-are falls on the way.  Since classic_bipedal spawns and touches as the original's Box2D walker
-does (issue 13: the spawn that folds the knees, the hips' reference angles, the 2 cm skin, lagged
-contacts, angular slop) the untuned gait still crosses 189 of those 200 (11 falls), returns 310.9
-to 312.7 in at most 1698 steps (median 1660), and 20 of 20 on seeds 0-19 (the original's Box2D
-walker crosses 6 of 20 with it: the dynamics still differ, see ``python -m benchmark.dynamics``).
-``tests/env_service/test_video_and_gait.py`` checks three seeds.
+[-1, 1].  An episode starts with the stance knee bent (``start_knee``): from a straight knee the
+gait goes straight to REACH and stalls.  Same ideas as Gymnasium's BipedalWalker heuristic (state
+machine, PD targets, hull-level feedback); the phases, the speed regulation and all numbers here
+are our own.
 
 Stump limit (the calibration heuristic of the benchmark).  Stumps taller than about 3 (mean height in
 TERRAIN_STEP units, i.e. about 1.4 m) are impassable for classic_bipedal: standing on a straight leg
@@ -46,10 +34,7 @@ its hips are 2.27 m above the ground (two 1.13 m segments), and with the hip at 
 (1.1 rad) and the knee at its straightest (-0.1 rad) the foot rises to about 2.27 - 1.13 cos(1.1)
 - 1.13 cos(1.0) = 1.14 m, below a 1.4 m stump top; with the knee tucked for clearance it rises even
 less.  A walker can therefore neither step over nor onto such a stump and the hull meets it first.
-``python -m benchmark.calibration`` draws this gait's return over the 100-task test grid
-(``docs/calibration_scripted_gait.png``): it masters the stump-free column and a few low-stump
-tasks, and fails everywhere else, since it never learned to clear an obstacle.  The same heatmap
-for a trained student is the benchmark's job.
+``python -m benchmark.calibration`` draws this gait's return over the 100-task test grid.
 """
 
 from __future__ import annotations

@@ -44,7 +44,6 @@ from env_service.constants import (
     SCALE,
     SPAWN_X,
     SUBSTEPS,
-    SUCCESS_RETURN,
     TERRAIN_HEIGHT,
     TORQUE_PENALTY,
     VIEWPORT_H,
@@ -53,6 +52,7 @@ from env_service.constants import (
 from env_service.tasks import validate_task
 from env_service.stepping import step_space
 from env_service.terrain import add_terrain, generate_stumps
+from protocol.benchmark import SUCCESS_THRESHOLD
 
 _VX_SCALE = 0.3 * (VIEWPORT_W / SCALE) / FPS
 _VY_SCALE = 0.3 * (VIEWPORT_H / SCALE) / FPS
@@ -205,7 +205,7 @@ class StumpTracksEnv(gym.Env):
     def _info(self) -> dict[str, Any]:
         return {
             "return": self.episode_return,
-            "success": self.episode_return > SUCCESS_RETURN,
+            "success": self.episode_return > SUCCESS_THRESHOLD,
             "x": self.walker.head.position.x,
             "steps": self.steps,
             "task": dict(self._task),

@@ -1,4 +1,10 @@
-"""Stump Tracks task parameters: names, defaults, benchmark bounds and validation."""
+"""Stump Tracks task parameters: names, the default task and validation, and the task parser
+(:func:`merge_task`, :func:`as_float`) that Parkour's tasks share.
+
+The names, benchmark bounds and reward range are :data:`protocol.benchmark.STUMP_TRACKS`; the env
+itself accepts any finite value. The default task is the benchmark's easy point (no stumps, as far
+apart as the bounds allow).
+"""
 
 from __future__ import annotations
 
@@ -8,12 +14,10 @@ from numbers import Real
 
 import numpy as np
 
-PARAM_NAMES = ("stump_height", "obstacle_spacing")
-DEFAULT_TASK = {"stump_height": 0.0, "obstacle_spacing": 6.0}
-# Benchmark bounds (the env itself accepts any finite value).
-BOUNDS = {"stump_height": (0.0, 3.0), "obstacle_spacing": (0.0, 6.0)}
-# Episodic-return range used to scale returns to [0, 1] for teachers (REFERENCE.md).
-RETURN_RANGE = (-150.0, 350.0)
+from protocol.benchmark import STUMP_TRACKS
+
+PARAM_NAMES = STUMP_TRACKS.names
+DEFAULT_TASK = dict(zip(PARAM_NAMES, STUMP_TRACKS.easy))
 
 
 def as_float(name: str, value) -> float:

@@ -1,10 +1,10 @@
 """Fixed evaluation task sets, stored as JSON under env_service/data/, shared by students and the
 benchmark.
 
-stump_tracks v1: the 100 tasks of the original test set, a 10 x 10 grid with
-stump_height = np.linspace(0, 3, 10) and obstacle_spacing = np.linspace(0, 6, 10) (both ends
-included), ordered with stump_height as the outer loop. `make_stump_tracks_v1()` regenerates the
-list; the JSON file is the reference copy.
+stump_tracks v1: the 100 tasks of the original test set, the 10 x 10 grid
+``protocol.benchmark.STUMP_TRACKS.test_grid()`` (stump_height in linspace(0, 3, 10) as the outer
+loop, obstacle_spacing in linspace(0, 6, 10)). `make_stump_tracks_v1()` regenerates the list; the
+JSON file is the reference copy.
 
 parkour_walking, parkour_swimming, parkour_climbing v1: the original's three Parkour test sets, 100
 tasks each with all eight columns (the CPPN inputs, water level, creeper width, height and spacing,
@@ -19,6 +19,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from protocol.benchmark import STUMP_TRACKS
+
 DATA_DIR = Path(__file__).resolve().parent / "data"
 KNOWN = {
     ("stump_tracks", 1): "stump_tracks_test_set_v1.json",
@@ -30,12 +32,7 @@ _RENAMED = {f"input_vector_{i}": f"cppn_input_{i}" for i in range(3)}
 
 
 def make_stump_tracks_v1() -> list[dict[str, float]]:
-    import numpy as np
-
-    heights = np.linspace(0.0, 3.0, 10)
-    spacings = np.linspace(0.0, 6.0, 10)
-    return [{"stump_height": float(h), "obstacle_spacing": float(s)}
-            for h in heights for s in spacings]
+    return [{name: float(v) for name, v in zip(STUMP_TRACKS.names, task)} for task in STUMP_TRACKS.test_grid()]
 
 
 def test_set_path(name: str = "stump_tracks", version: int = 1) -> Path:

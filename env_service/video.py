@@ -15,6 +15,7 @@ import numpy as np
 from PIL import Image, ImageDraw
 
 from env_service.constants import FPS
+from protocol.name_value import parse_name_values
 
 POLICIES = ("random", "zero", "heuristic")
 ENVS = ("stump_tracks", "parkour")
@@ -129,13 +130,4 @@ def parse_task(text: str | None) -> dict[str, Any] | None:
     """``"stump_height=1.0,obstacle_spacing=2.0"`` -> {"stump_height": 1.0, "obstacle_spacing": 2.0}."""
     if not text:
         return None
-    task = {}
-    for item in text.split(","):
-        name, sep, value = item.partition("=")
-        if not sep:
-            raise ValueError(f"task items are NAME=VALUE, got {item!r}")
-        try:
-            task[name.strip()] = float(value)
-        except ValueError:
-            raise ValueError(f"task value of {name.strip()!r} is not a number: {value!r}") from None
-    return task
+    return parse_name_values(text.split(","), "--task", float)

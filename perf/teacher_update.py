@@ -1,60 +1,36 @@
-"""Per-episode cost of a teacher (sample_task + episodic_update) as its history grows, and how long
-daemon requests wait while the teacher refits its model or trains its networks.
+"""Per-episode cost of a teacher as its history grows, and whether its deferred work stalls the daemon.
 
     python -m perf.teacher_update --teacher alp_gmm --episodes 100000
     python -m perf.teacher_update --teacher goal_gan        # also spdl, setter_solver (torch extra)
 
-The requirement checked: a fit or training step must not stall a request for more than 2 ms at the
-daemon.  Teachers with deferred results (the GMM teachers' refits; GoalGAN, Setter-Solver and SPDL's
-training steps, ``torch_utils.OffPathStep``) compute them in the daemon's fit-worker process and
-install each one a fixed number of episodes later (``fit_lag`` / ``train_lag``).  An install whose
-result is not ready yet waits for it, and in the daemon every request queued behind it waits too.
-Each teacher records those waits itself (``teacher.install_waits``, shown by ``describe()``:
-``installs``, ``install_wait_max_ms``, ``install_waits_over_2ms``, ``install_wait_total_ms``); this
-script reads them the same way for every teacher.
+The requirement checked: a refit or training step never stalls a daemon request for more than
+2 ms.  Teachers with deferred results (the GMM teachers' refits; GoalGAN, Setter-Solver and SPDL's
+training steps) compute them in a fit worker and install each one ``fit_lag`` / ``train_lag``
+episodes later; an install whose result is not ready yet waits for it, and the teacher records
+that wait itself (``teacher.install_waits``, shown by ``describe()``), which is what is read here.
 
-Part 1, in-process: the teacher (Table 2 defaults except as below or ``--hp``; "low" expert
-knowledge, "high" for GoalGAN: see below), built as the daemon builds it, is driven by a student for
-``--episodes`` episodes, its deferred work in a one-process pool set up as the daemon sets up its
-fit worker (one torch thread, lower priority). The student is the synthetic Stump Tracks student,
-except for GoalGAN and Setter-Solver, which learn from binary success: they get the student of
-``teacher_service.testing.drive_binary`` (success with probability ``success_probability(task)``),
-which gives GoalGAN goals of intermediate difficulty from the start, so that it trains every ~200
-episodes (n x n_rollouts) as it would with a learning agent; the synthetic student succeeds nowhere
-for thousands of episodes, and GoalGAN skips every training until it does.  For the same reason
-GoalGAN runs with "high" expert knowledge (its initial goals around the easy corner): with "low" and
-seed 0 its initial Gaussian sits on stumps no student passes, every label is 0 and it never trains.
-Every ``sample_task`` and ``episodic_update`` call is timed.  The time an update spent waiting for a
-deferred result (the teacher's own record) is taken out of that update and reported apart
-(``install_wait_*``): it is the time a student faster than the fit would lose, not teacher work.
-The loop runs flat out (a synthetic episode takes microseconds), so here nearly every install waits.
-Reported: mean and p99 of both calls over the whole run (the episodes that submit or install a step
-included), the update's mean in windows at 1k, 10k and 100k episodes of history, the fit /
-training-step durations in the pool (``fit_*``) and ``min_episode_ms_without_waits``, the longest
-step divided by the lag: students whose episodes take longer than that never wait.
+Part 1, in-process: the teacher, built as the daemon builds it (Table 2 defaults, then
+``DEFAULTS`` for the teacher, then ``--hp``), with its deferred work in a one-process pool set up
+as the daemon's fit worker, is driven flat out for ``--episodes`` episodes.  The student is the
+synthetic Stump Tracks student, or :class:`BinaryStudent` for GoalGAN and Setter-Solver, which
+learn from binary success.  Every ``sample_task`` and ``episodic_update`` call is timed; the time
+an update waited for an install is taken out of it and reported apart (``install_wait_*``).  A
+teacher that needs steps (SPDL) also gets per-step records and value estimates from a local value
+function (the student's noise-free expected return); ``step_update`` and ``value_update`` are
+timed apart.
 
-SPDL counts student steps: its Table 2 schedule (first update after 200k steps, then every 100k)
-assumes RL episodes of ~1,000 steps, while the synthetic student's failed episodes last ~50, so it
-runs here with n_offset=20,000 and n_step=10,000 (an update every 20 to 200 episodes, as the
-student's episodes lengthen). It is fed what a student sends the daemon: per-step records (reward =
-return / length at each step, done on the last, the task as the first step's observation), the
-episode's length, then the report.  Its value estimates come from a *local value function*, the
-synthetic student's noise-free expected return of each task (``SyntheticStudent.expected_return``,
-what a critic's V(initial state) estimates), so ``value_wait`` keeps its default (10) and every
-update runs on the student's values, not the fallback.  In-process each value request is answered
-right after the event that raised it (``value_update``, timed apart); through the daemon the client
-serves it (``TeacherClient.serve_value_estimator``). ``step_update`` calls are timed apart too.
+Part 2, through the daemon (``--daemon-episodes``; 0 skips it): a client drives the same teacher
+over zenoh, once flat out and once with episodes of ``--paced-episode-ms``, while a second client
+samples the same curriculum every 2 ms (``probe_sample_*``).
 
-Part 2, through the daemon: a client drives the same teacher over zenoh and the longest single
-request (sample or report round trip) is reported as ``max_request_wait_ms``, once as fast as the
-client can go and once with a student whose episodes take ``--paced-episode-ms``.  A request can
-only wait for a deferred result when episodes come faster than ``step time / lag``.  The daemon
-then holds that client's report, off its lock, until the result is ready
-(``teacher_service.held_reports``): the driving client waits, the daemon does not.  A second
-client samples the same curriculum every 2 ms meanwhile (``probe_sample_*``): that is the
-requirement measured, no sample request waits over 2 ms for a fit or training step.  The teacher's
-record of install waits (``daemon_install_wait_*``) says whether an install still waited inline
-(this machine may be loaded: its round trips then have a long tail of their own).
+Output: progress on stderr; the last line of stdout is one JSON object: the settings (teacher,
+level, episodes, hyperparameters, student); the in-process figures (``sample_*_us``,
+``update_*_us``, ``update_mean_us_by_history`` at 1k, 10k and 100k episodes, the pool's
+``fit_*_ms``, ``lag_episodes``, ``min_episode_ms_without_waits`` = longest step / lag, the install
+record); the daemon figures (``max_request_wait_ms``, ``request_p99_ms``, ``requests_over_2ms``,
+their ``_paced`` twins, ``daemon_install_*``, ``probe_*``); and ``target_met_flat_out`` /
+``target_met_paced``: no install waited over 2 ms in the daemon (None when the teacher defers
+nothing).
 """
 
 from __future__ import annotations
@@ -75,10 +51,11 @@ import numpy as np
 
 from protocol import TeacherClient
 from protocol.messages import CreateSpec, StepRecord
+from protocol.name_value import parse_name_values
 from student_service.synthetic import EpisodeResult
 from student_service.synthetic_worker import stump_tracks_student
 from teacher_service.curriculum import build_teacher_parts
-from teacher_service.daemon import _init_fit_worker
+from teacher_service.fit_pool import init_fit_worker
 from teacher_service.teachers import Teacher
 from teacher_service.testing import success_probability
 
@@ -89,9 +66,14 @@ HISTORY_POINTS = (1_000, 10_000, 100_000)
 WINDOW = 1_000
 TARGET_MAX_REQUEST_WAIT_MS = 2.0
 # Per-teacher defaults of --episodes / --daemon-episodes / --paced-episode-ms, the student and
-# hyperparameters other than Table 2's (--hp adds more).  The neural teachers train for 0.02 to 1+ s
-# per step on a loaded 2-core machine, so their runs are shorter; the paced student is about twice
-# as slow as the fastest one that never waits (step time / lag), as 5 ms is for the GMM teachers.
+# hyperparameters other than Table 2's (--hp adds more).  The neural teachers' training steps are
+# slow, so their runs are shorter; a paced student is about twice as slow as the fastest one that
+# never waits (step time / lag).  GoalGAN and Setter-Solver get the binary student, which succeeds
+# on some tasks from the start: the synthetic student succeeds nowhere for thousands of episodes,
+# and GoalGAN skips every training until it does.  GoalGAN also gets "high" expert knowledge: with
+# "low" and seed 0 its initial goals sit on stumps no student passes and it never trains.  SPDL's
+# Table 2 schedule (200k steps, then every 100k) assumes RL episodes of ~1,000 steps; the synthetic
+# student's failed episodes last ~50, hence n_offset=20,000 and n_step=10,000.
 DEFAULTS: dict[str, dict[str, Any]] = {
     "goal_gan": {"episodes": 5_000, "daemon_episodes": 2_000, "paced_episode_ms": 40.0, "student": "binary",
                  "level": "high"},
@@ -103,7 +85,7 @@ FALLBACK_DEFAULTS: dict[str, Any] = {"episodes": 100_000, "daemon_episodes": 3_0
                                      "level": "low"}
 BINARY_EPISODE_LENGTH = 20  # drive_binary's
 # After create, before timing: the daemon's fit worker imports scikit-learn, or torch for the neural
-# teachers (seconds on a loaded machine; --warm-up-s).
+# teachers (--warm-up-s).
 WARM_UP_S = 3.0
 TORCH_WARM_UP_S = 8.0
 
@@ -224,7 +206,7 @@ def in_process(teacher_name: str, level: str, episodes: int, seed: int, hp: dict
     values = value_function(student)
     needs_torch = "torch" in teacher.requires
     pool = ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn"),
-                               initializer=_init_fit_worker, initargs=(os.getpid(),))
+                               initializer=init_fit_worker, initargs=(os.getpid(),))
     timed_pool = TimedPool(pool)
     teacher.fit_executor = timed_pool
     pool.submit(_warm_worker, type(teacher).__module__, needs_torch).result()  # start the worker before timing
@@ -408,15 +390,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args(argv)
     defaults = DEFAULTS.get(args.teacher, FALLBACK_DEFAULTS)
-    hp = dict(defaults.get("hp", {}))
-    for item in args.hp:
-        name, sep, value = item.partition("=")
-        if not sep:
-            parser.error(f"--hp expects NAME=VALUE, got {item!r}")
-        try:
-            hp[name] = json.loads(value)
-        except json.JSONDecodeError:
-            hp[name] = value
+    try:
+        hp = {**defaults.get("hp", {}), **parse_name_values(args.hp, "--hp")}
+    except ValueError as exc:
+        parser.error(str(exc))
     student_kind = defaults.get("student", "synthetic")
     level = args.level or defaults.get("level", "low")
     warm_up_s = args.warm_up_s if args.warm_up_s is not None else TORCH_WARM_UP_S if args.teacher in DEFAULTS \

@@ -1,11 +1,9 @@
 """Protocol v1 of the TeachMyAgent bus: keys, messages, errors, session config and the client SDK."""
 
-from .client import TeacherClient
 from .env_messages import BoxSpec, EnvSpec
 from .errors import (BadRequest, CurriculumExists, ErrorCode, InternalError, InvalidConfig, TeacherError,
                      TeacherUnavailable, UnknownCurriculum, UnknownTask, UnknownTeacher, VersionMismatch)
 from .keys import PROTOCOL_VERSION, Keys
-from .session import DEFAULT_ENDPOINT, SessionOptions, open_session, session_config
 from .task import Task
 
 __all__ = [
@@ -16,9 +14,17 @@ __all__ = [
     "BoxSpec", "EnvSpec", "DEFAULT_ENV_ENDPOINT", "RemoteEnv", "RemoteVectorEnv", "EnvUnavailable", "EnvWorkerDied",
 ]
 _REMOTE_ENV_NAMES = ("DEFAULT_ENV_ENDPOINT", "RemoteEnv", "RemoteVectorEnv", "EnvUnavailable", "EnvWorkerDied")
+_SESSION_NAMES = ("DEFAULT_ENDPOINT", "SessionOptions", "open_session", "session_config")
 
 
 def __getattr__(name: str):
+    # The bus side loads on first use too, so messages, errors and BufferedTeacher work without zenoh.
+    if name == "TeacherClient":
+        from .client import TeacherClient
+        return TeacherClient
+    if name in _SESSION_NAMES:
+        from . import session as _session
+        return getattr(_session, name)
     # The gymnasium adapters load on first use, so the protocol package does not need gymnasium.
     if name in ("TeacherWrapper", "TeacherVectorEnv", "TeacherEnvFactory"):
         from . import gym as _gym

@@ -30,169 +30,21 @@ from __future__ import annotations
 import logging
 import time
 import uuid
-from collections import deque
 from typing import Any, Callable, Iterable, Mapping, Sequence
 
 import numpy as np
 import zenoh
 
-from .errors import ErrorCode, InternalError, TeacherError, TeacherUnavailable, UnknownTask, error_for
+from .buffered import BufferedTeacher
+from .errors import ErrorCode, InternalError, TeacherError, TeacherUnavailable, error_for
 from .keys import Keys, check_name
-from .messages import (MAX_BATCH, ControlRequest, CreateSpec, EpisodeReport, ErrorReply, ReleaseReply,
+from .messages import (ControlRequest, CreateSpec, EpisodeReport, ErrorReply, ReleaseReply,
                        ReleaseRequest, ReportReply, ReportRequest, SampleReply, SampleRequest, StepBatch, StepRecord,
                        ValueReply, ValueRequest, decode_reply, encode_info_request, unpack)
+from .retry import attempts
 from .session import DEFAULT_ENDPOINT, SessionOptions, open_session
-from .task import Task
 
 log = logging.getLogger("tma.client")
-
-
-class BufferedTeacher:
-    """Sampling, prefetch and report buffering shared by the remote client and in-process teachers.
-
-    Subclasses provide the transport: ``_send_sample(seq, n)`` returning ``[(task_id, params)]``,
-    ``_send_report(seq, reports)``, ``_send_release(task_ids)`` and ``_space_names()``.  Keeping this
-    logic in one place means a remote and an in-process teacher see exactly the same sequence of
-    events for the same calls.
-    """
-
-    def __init__(self, client_id: str, report_batch_size: int = 1, prefetch: int = 0):
-        self.client_id = check_name(client_id, "client id")
-        if report_batch_size < 1:
-            raise ValueError("report_batch_size must be >= 1")
-        if prefetch < 0:
-            raise ValueError("prefetch must be >= 0")
-        self.report_batch_size = report_batch_size
-        self.prefetch = prefetch
-        self._sample_seq = 0
-        self._report_seq = 0
-        self._buffer: list[EpisodeReport] = []
-        self._releases: list[int] = []  # task ids to release, sent with the next flush
-        self._outstanding: set[int] = set()
-        self._prefetched: deque[Task] = deque()
-
-    def _send_sample(self, seq: int, n: int) -> list[tuple[int, Sequence[float]]]:
-        raise NotImplementedError
-
-    def _send_report(self, seq: int, reports: list[EpisodeReport]) -> None:
-        raise NotImplementedError
-
-    def _send_release(self, task_ids: list[int]) -> int:
-        raise NotImplementedError
-
-    def _space_names(self) -> tuple[str, ...]:
-        raise NotImplementedError
-
-    def sample_task(self) -> Task:
-        """The next task (from the prefetch queue when ``prefetch`` > 0)."""
-        if self.prefetch:
-            if not self._prefetched:
-                self._prefetched.extend(self._sample(self.prefetch))
-            return self._prefetched.popleft()
-        return self._sample(1)[0]
-
-    def sample_tasks(self, n: int) -> list[Task]:
-        """``n`` tasks in one request."""
-        if n < 1:
-            raise ValueError("n must be >= 1")
-        out: list[Task] = []
-        while self._prefetched and len(out) < n:
-            out.append(self._prefetched.popleft())
-        if len(out) < n:
-            out.extend(self._sample(n - len(out)))
-        return out
-
-    def _sample(self, n: int) -> list[Task]:
-        names = self._space_names()
-        raw = self._send_sample(self._sample_seq, n)
-        self._sample_seq += 1
-        tasks = [Task(task_id, np.asarray(params, dtype=np.float64), names) for task_id, params in raw]
-        self._outstanding.update(t.id for t in tasks)
-        return tasks
-
-    def report_episode(self, task: Task | int, episodic_return: float, success: bool | None = None,
-                       length: int | None = None) -> None:
-        """Buffer one episode's outcome; sent when the buffer holds ``report_batch_size`` reports.
-
-        ``success`` defaults to the daemon's rule (return > 230); ``length`` is the episode's steps.
-        """
-        task_id = task.id if isinstance(task, Task) else int(task)
-        episodic_return = float(episodic_return)
-        if not np.isfinite(episodic_return):
-            raise ValueError(f"episodic_return must be finite, got {episodic_return}")
-        if isinstance(task, Task) and task_id not in self._outstanding:
-            raise UnknownTask(f"task {task_id} is not awaiting a report from this client "
-                              "(already reported, or sampled by another client)")
-        self._outstanding.discard(task_id)
-        self._buffer.append(EpisodeReport(task_id, episodic_return,
-                                          None if success is None else bool(success),
-                                          None if length is None else int(length)))
-        if len(self._buffer) + len(self._releases) >= self.report_batch_size:
-            self.flush()
-
-    def release_task(self, task: Task | int) -> None:
-        """Give back a task this client will never report (its episode was cut short), so that it does
-        not stay pending at the teacher.  The teacher learns nothing from it.  Buffered with the
-        reports: sent when ``report_batch_size`` reports and releases are waiting, or at ``flush()``."""
-        task_id = task.id if isinstance(task, Task) else int(task)
-        if isinstance(task, Task) and task_id not in self._outstanding:
-            raise UnknownTask(f"task {task_id} is not awaiting a report from this client "
-                              "(already reported or released, or sampled by another client)")
-        self._outstanding.discard(task_id)
-        if task_id not in self._releases:
-            self._releases.append(task_id)
-        if len(self._buffer) + len(self._releases) >= self.report_batch_size:
-            self.flush()
-
-    def release_prefetched(self) -> int:
-        """Release the prefetched tasks never handed out (closing does this); returns how many."""
-        tasks = list(self._prefetched)
-        self._prefetched.clear()
-        for task in tasks:
-            self._outstanding.discard(task.id)
-            self._releases.append(task.id)
-        return len(tasks)
-
-    def flush(self) -> None:
-        """Send buffered reports, then buffered releases, and wait for the acknowledgement (re-sending
-        until it comes).
-
-        A batch the teacher rejects (e.g. UNKNOWN_TASK) is dropped from the buffer and attached to
-        the raised exception as ``exc.reports``; an unavailable daemon keeps it buffered.
-        """
-        self._flush_reports()
-        while self._releases:
-            batch = self._releases[:MAX_BATCH]
-            try:
-                self._send_release(batch)
-            except TeacherError as exc:
-                if not isinstance(exc, TeacherUnavailable):
-                    del self._releases[:len(batch)]
-                raise
-            del self._releases[:len(batch)]
-
-    def _flush_reports(self) -> None:
-        while self._buffer:
-            batch = self._buffer[:MAX_BATCH]
-            try:
-                self._send_report(self._report_seq, batch)
-            except TeacherError as exc:
-                if isinstance(exc, TeacherUnavailable):
-                    raise
-                del self._buffer[:len(batch)]
-                self._report_seq += 1
-                exc.reports = batch  # type: ignore[attr-defined]
-                raise
-            del self._buffer[:len(batch)]
-            self._report_seq += 1
-
-    @property
-    def buffered_reports(self) -> int:
-        return len(self._buffer)
-
-    @property
-    def buffered_releases(self) -> int:
-        return len(self._releases)
 
 
 class TeacherClient(BufferedTeacher):
@@ -403,10 +255,8 @@ class TeacherClient(BufferedTeacher):
         querier = self._queriers.get(key)
         if querier is None:
             querier = self._queriers[key] = self._require_session().declare_querier(key, timeout=self.request_timeout)
-        deadline = time.monotonic() + self.retry_deadline
-        backoff = 0.02
         last_problem = "no daemon answered"
-        while True:
+        for _ in attempts(self.retry_deadline, delay=0.02, max_delay=0.5):
             for reply in querier.get(payload=payload):
                 if reply.ok is not None:
                     return reply.ok.payload.to_bytes()
@@ -415,10 +265,7 @@ class TeacherClient(BufferedTeacher):
                     raise error
                 last_problem = f"transport error: {reply.err.payload.to_bytes()[:200]!r}"
                 break
-            if time.monotonic() >= deadline:
-                raise TeacherUnavailable(f"{key}: {last_problem} within {self.retry_deadline:.1f} s")
-            time.sleep(backoff)
-            backoff = min(backoff * 2, 0.5)
+        raise TeacherUnavailable(f"{key}: {last_problem} within {self.retry_deadline:.1f} s")
 
 
 def _decode_error(data: bytes) -> TeacherError | None:
@@ -430,4 +277,4 @@ def _decode_error(data: bytes) -> TeacherError | None:
     return error_for(error.code, error.message)
 
 
-__all__ = ["TeacherClient", "ErrorCode"]
+__all__ = ["TeacherClient", "BufferedTeacher", "ErrorCode"]

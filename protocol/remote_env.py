@@ -25,7 +25,6 @@ This module imports no service: spaces are gymnasium ``Box`` objects when gymnas
 from __future__ import annotations
 
 import math
-import time
 import uuid
 from typing import Any, Mapping, Sequence
 
@@ -37,6 +36,7 @@ from .env_messages import (ACTION_DTYPE, BoxSpec, EnvResetReply, EnvResetRequest
 from .errors import TeacherError, error_for
 from .keys import Keys, check_name
 from .messages import ErrorReply
+from .retry import attempts
 from .session import SessionOptions, open_session
 
 try:
@@ -276,15 +276,12 @@ class RemoteVectorEnv(_VectorBase):
                                 "killed, crashed or stopped); open a new RemoteVectorEnv once it is back")
 
     def _wait_until_ready(self, timeout: float) -> None:
-        deadline = time.monotonic() + timeout
-        while True:
+        for _ in attempts(timeout, delay=0.01):
             self._check_alive()
             if self._alive:
                 return
-            if time.monotonic() >= deadline:
-                raise EnvUnavailable(f"env worker {self.worker_id!r} did not become ready within {timeout:.1f} s "
-                                     f"(connect={list(self._options.connect)}, namespace={self._options.namespace})")
-            time.sleep(0.01)
+        raise EnvUnavailable(f"env worker {self.worker_id!r} did not become ready within {timeout:.1f} s "
+                             f"(connect={list(self._options.connect)}, namespace={self._options.namespace})")
 
     def _next_seq(self) -> int:
         seq, self._seq = self._seq, self._seq + 1
@@ -298,10 +295,8 @@ class RemoteVectorEnv(_VectorBase):
         if querier is None:
             querier = self._queriers[op] = self._session.declare_querier(
                 self.keys.env(self.worker_id, op), timeout=self.request_timeout)
-        deadline = time.monotonic() + self.retry_deadline
-        backoff = 0.005
         problem = "no reply"
-        while True:
+        for _ in attempts(self.retry_deadline, delay=0.005, max_delay=0.25):
             for reply in querier.get(payload=payload):
                 if reply.ok is not None:
                     return reply.ok.payload.to_bytes()
@@ -313,11 +308,8 @@ class RemoteVectorEnv(_VectorBase):
                     break
                 raise error_for(error.code, error.message)
             self._check_alive()
-            if time.monotonic() >= deadline:
-                raise EnvUnavailable(f"env worker {self.worker_id!r}, {op}: {problem} within "
-                                     f"{self.retry_deadline:.1f} s (the worker is alive but does not answer)")
-            time.sleep(backoff)
-            backoff = min(backoff * 2, 0.25)
+        raise EnvUnavailable(f"env worker {self.worker_id!r}, {op}: {problem} within "
+                             f"{self.retry_deadline:.1f} s (the worker is alive but does not answer)")
 
 
 class RemoteEnv(_EnvBase):

@@ -4,6 +4,6 @@ Modules: ``sac`` and ``ppo`` (the torch students, paper defaults), ``nets`` (sha
 and the seeding convention), ``train`` (the loop: teacher tasks, forgetting, checkpoints),
 ``evaluate`` (test-set evaluation), ``records`` (the JSON-lines log, curriculum samples), ``cli``
 (``tma student train``), ``testing`` (a tiny task-settable env), ``synthetic`` and
-``synthetic_worker`` (the grid-competence student). Importing this package, ``synthetic`` or
-``cli`` does not import torch.
+``synthetic_worker`` (the grid-competence student), ``synthetic_stump_tracks`` (its Stump Tracks
+instance). Importing this package, ``synthetic`` or ``cli`` does not import torch.
 """

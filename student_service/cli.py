@@ -5,6 +5,10 @@
         --eval-every 500000 --reset-every 0 --run-dir runs/sac-demo
     tma student train --teacher local:alp_gmm --ek low ...        # in-process teacher, no daemon
 
+``--teacher local:NAME`` needs an in-process teacher factory, which the caller injects
+(``add_parser(sub, local_teacher=...)``; ``tma`` passes one that builds ``teacher_service``'s
+``LocalTeacher``): this package never imports teacher_service.
+
 ``--env-worker ID`` trains in the env of an env worker (``tma env serve``, one env) instead of an
 in-process one; evaluation always runs in-process. With ``--create TEACHER`` the remote curriculum
 is created when absent (``--ek``, ``--teacher-seed``, ``--teacher-hp``, ``--space``, ``--rugged-seed``). ``--resume`` continues the
@@ -20,8 +24,9 @@ import signal
 import sys
 import uuid
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
+from protocol.name_value import parse_name_values
 from protocol.session import DEFAULT_ENDPOINT
 
 ENVS = ("stump_tracks", "parkour")
@@ -31,7 +36,16 @@ PARKOUR_TEST_SETS = {"walker": "parkour_walking", "climber": "parkour_climbing",
                      "amphibian": "parkour_walking"}
 
 
-def add_parser(sub: argparse._SubParsersAction) -> None:
+class LocalTeacherFactory(Protocol):
+    """Builds an in-process teacher (the methods of ``protocol.TeacherClient``) for ``--teacher local:NAME``;
+    raises a ``protocol.TeacherError`` for an unknown teacher or space, or bad hyperparameters."""
+
+    def __call__(self, teacher: str, space: str, expert_knowledge: str, *, hyperparameters: dict[str, Any],
+                 seed: int, rugged_seed: int | None, client_id: str) -> Any: ...
+
+
+def add_parser(sub: argparse._SubParsersAction, local_teacher: LocalTeacherFactory | None = None) -> None:
+    """Add ``student train``; ``local_teacher`` builds the teacher of ``--teacher local:NAME``."""
     student = sub.add_parser("student", help="DRL students (SAC, PPO) trained by a teacher")
     ssub = student.add_subparsers(dest="student_cmd", required=True)
     tr = ssub.add_parser("train", help="train a student on the tasks of a teacher")
@@ -81,20 +95,14 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                     help="a JSON object stored in the run's config.json (tma bench run puts the experiment there)")
     tr.add_argument("--tensorboard", metavar="DIR", default=None,
                     help="also write TensorBoard scalars to DIR (needs pip install '.[tensorboard]')")
-    tr.set_defaults(func=cmd_train)
+    tr.set_defaults(func=cmd_train, local_teacher=local_teacher)
 
 
 def _parse_pairs(items: list[str], what: str) -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for item in items:
-        if "=" not in item:
-            raise SystemExit(f"tma student train: {what} expects NAME=VALUE, got {item!r}")
-        key, value = item.split("=", 1)
-        try:
-            out[key] = json.loads(value)
-        except json.JSONDecodeError:
-            out[key] = value
-    return out
+    try:
+        return parse_name_values(items, what)
+    except ValueError as exc:
+        raise SystemExit(f"tma student train: {exc}") from None
 
 
 def make_env_factory(env: str, body: str, max_episode_steps: int | None):
@@ -140,11 +148,14 @@ def _build_teacher(args: argparse.Namespace, resumes: int):
         kind, _, name = args.teacher.partition(":")
         if kind != "local" or not name:
             raise SystemExit("tma student train: --teacher expects local:<teacher name>")
-        from teacher_service.local import LocalTeacher
-        return LocalTeacher(name, args.space or args.env, args.ek,
-                            hyperparameters=_parse_pairs(args.teacher_hp, "--teacher-hp"),
-                            seed=args.seed if args.teacher_seed is None else args.teacher_seed,
-                            rugged_seed=args.rugged_seed, client_id=f"local-r{resumes}")
+        make_local = getattr(args, "local_teacher", None)
+        if make_local is None:
+            raise SystemExit("tma student train: --teacher local:NAME needs an in-process teacher; "
+                             "run it as 'tma student train'")
+        return make_local(name, args.space or args.env, args.ek,
+                          hyperparameters=_parse_pairs(args.teacher_hp, "--teacher-hp"),
+                          seed=args.seed if args.teacher_seed is None else args.teacher_seed,
+                          rugged_seed=args.rugged_seed, client_id=f"local-r{resumes}")
     from protocol import TeacherClient
     client = TeacherClient(args.teacher_curriculum, connect=args.connect or [DEFAULT_ENDPOINT],
                            namespace=args.namespace, client_id=f"student-{args.seed}-{uuid.uuid4().hex[:8]}")

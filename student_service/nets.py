@@ -1,5 +1,5 @@
-"""Torch helpers shared by the SAC and PPO students: device choice, MLPs, seeded initialisation,
-RNG state capture, and an atomic checkpoint writer.
+"""Torch helpers shared by the SAC and PPO students: device choice, MLPs, seeded initialisation and
+RNG state capture.
 
 Seeding convention (both students): every agent owns its random generators and never touches
 torch's or numpy's global RNG.
@@ -19,8 +19,6 @@ uninterrupted one would (bitwise on CPU; CUDA kernels are not guaranteed to be d
 from __future__ import annotations
 
 import math
-import os
-from pathlib import Path
 from typing import Any, Sequence
 
 import numpy as np
@@ -81,13 +79,3 @@ def load_generators_state(state: dict[str, Any], init_gen: torch.Generator, nois
     noise_gen.set_state(state["noise"])
     np_rng.bit_generator.state = state["numpy"]
 
-
-def save_atomic(obj: Any, path: str | Path) -> None:
-    """``torch.save`` to a temporary file, fsync, then rename: a crash never leaves half a checkpoint."""
-    path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as f:
-        torch.save(obj, f)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)

@@ -85,11 +85,6 @@ class CurriculumRecorder:
             r["complete"] = len(r["samples"]) >= self.n
         return out
 
-    def pending_steps(self) -> list[int]:
-        """Steps of the records not handed out yet (complete or not)."""
-        with self._lock:
-            return [r["step"] for r in self._pending]
-
     def state(self) -> list[dict[str, Any]]:
         with self._lock:
             return copy.deepcopy(self._pending)

@@ -32,9 +32,10 @@ from typing import Any, Callable, Literal, NamedTuple, Sequence, Union
 
 import numpy as np
 
-RETURN_MIN = -150.0
-RETURN_MAX = 350.0
-SUCCESS_RETURN = 230.0
+from protocol.benchmark import STUMP_TRACKS, TEST_GRID_POINTS, grid
+from protocol.benchmark import SUCCESS_THRESHOLD as SUCCESS_RETURN
+
+RETURN_MIN, RETURN_MAX = STUMP_TRACKS.reward_range
 MASTERY_COMPETENCE = (SUCCESS_RETURN - RETURN_MIN) / (RETURN_MAX - RETURN_MIN)  # 0.76
 MAX_EPISODE_LENGTH = 2000
 MIN_EPISODE_LENGTH = 50
@@ -52,14 +53,9 @@ class EpisodeResult(NamedTuple):
     length: int
 
 
-def grid_test_set(low: Sequence[float], high: Sequence[float], points_per_dim: int = 10) -> np.ndarray:
+def grid_test_set(low: Sequence[float], high: Sequence[float], points_per_dim: int = TEST_GRID_POINTS) -> np.ndarray:
     """Return a ``(points_per_dim ** d, d)`` grid of tasks spanning ``[low, high]`` (ends included)."""
-    lo, hi = _check_bounds(low, high)
-    if int(points_per_dim) < 1:
-        raise ValueError(f"points_per_dim must be >= 1, got {points_per_dim}")
-    axes = [np.linspace(a, b, int(points_per_dim)) for a, b in zip(lo, hi)]
-    mesh = np.meshgrid(*axes, indexing="ij")
-    return np.stack([m.ravel() for m in mesh], axis=1)
+    return grid(*_check_bounds(low, high), points_per_dim)
 
 
 def _check_bounds(low: Sequence[float], high: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
@@ -196,7 +192,7 @@ class SyntheticStudent:
 
     def percent_mastered(self, test_tasks: Sequence[Sequence[float]] | np.ndarray | None = None) -> float:
         """Share (0..100) of test tasks whose expected return exceeds 230; default: 10-per-dim grid."""
-        tasks = grid_test_set(self.low, self.high, 10) if test_tasks is None else np.asarray(test_tasks, dtype=float)
+        tasks = grid_test_set(self.low, self.high) if test_tasks is None else np.asarray(test_tasks, dtype=float)
         if tasks.ndim != 2 or tasks.shape[0] == 0:
             raise ValueError(f"test_tasks must be a non-empty (n_tasks, {self.low.size}) array, got shape {tasks.shape}")
         hits = sum(self.expected_return(t) > SUCCESS_RETURN for t in tasks)

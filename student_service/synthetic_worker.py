@@ -12,24 +12,24 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 import time
 from typing import Any
 
 import numpy as np
 
-from benchmark.proxy.students import STUMP_EASY, STUMP_HIGH, STUMP_LOW, stump_tracks_student  # noqa: F401
 from protocol import TeacherClient, TeacherError
+from protocol.files import write_atomically
 from protocol.session import DEFAULT_ENDPOINT
 
 from .synthetic import SyntheticStudent, grid_test_set
+from .synthetic_stump_tracks import STUMP_HIGH, STUMP_LOW, stump_tracks_student
 
 
 def train(teacher: Any, student: SyntheticStudent, episodes: int, eval_every: int,
           progress: bool = False) -> dict[str, Any]:
     """Run ``episodes`` episodes with any teacher that has sample_task/report_episode (remote or local)."""
-    test_set = grid_test_set(STUMP_LOW, STUMP_HIGH, 10)
+    test_set = grid_test_set(STUMP_LOW, STUMP_HIGH)
     curve = [(0, student.percent_mastered(test_set))]
     returns = []
     for episode in range(1, episodes + 1):
@@ -73,10 +73,7 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     result.update(curriculum=args.curriculum, seed=args.seed, seconds=time.perf_counter() - started)
     if args.out:
-        tmp = args.out + ".tmp"
-        with open(tmp, "w") as f:
-            json.dump(result, f, indent=2)
-        os.replace(tmp, args.out)
+        write_atomically(args.out, json.dumps(result, indent=2))
     else:
         print(json.dumps(result))
     return 0

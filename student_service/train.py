@@ -49,15 +49,15 @@ import numpy as np
 import torch
 
 from protocol import Task, UnknownTask
+from protocol.benchmark import SUCCESS_THRESHOLD
+from protocol.files import atomic_file, write_atomically
 
 from .evaluate import evaluate, pick_test_tasks
-from .nets import save_atomic
 from .records import CurriculumRecorder, JsonLog, local_curriculum
 
 CHECKPOINT = "checkpoint.pt"
 LOG = "log.jsonl"
 SUMMARY = "summary.json"
-MASTERY_RETURN = 230.0
 
 
 # ------------------------------------------------------------------------------------------ students
@@ -96,7 +96,7 @@ class TrainConfig:
     monitor_samples: int = 100
     checkpoint_every: int = 100_000    # 0: only at the end
     timing_every: int = 10_000
-    mastery_threshold: float = MASTERY_RETURN
+    mastery_threshold: float = SUCCESS_THRESHOLD
     final_record_wait_s: float = 15.0  # at the end, wait this long for incomplete curriculum records
     progress: bool = True
 
@@ -314,8 +314,7 @@ class Trainer:
         self.log.close()
         self._close_mirrors()
         self.env.close()
-        with open(self.run_dir / SUMMARY, "w") as f:
-            json.dump(summary, f, indent=2)
+        write_atomically(self.run_dir / SUMMARY, json.dumps(summary, indent=2))  # the launcher reads it to tell done
         return summary
 
     def _close_mirrors(self) -> None:
@@ -402,7 +401,8 @@ class Trainer:
                 "rng_state": ep.rng_state, "actions": np.array(ep.actions, dtype=np.float32)},
             "teacher": curriculum.state_dict() if curriculum is not None else None,
         }
-        save_atomic(state, self.run_dir / CHECKPOINT)
+        with atomic_file(self.run_dir / CHECKPOINT) as f:  # a crash never leaves half a checkpoint
+            torch.save(state, f)
         self.timers.total["checkpoint"] += time.perf_counter() - t0
 
     def _restore(self, state: dict[str, Any]) -> None:

@@ -15,9 +15,9 @@ from enum import Enum
 
 import numpy as np
 
-from .spaces import TaskSpace
+from protocol.benchmark import SUCCESS_THRESHOLD
 
-SUCCESS_THRESHOLD = 230.0
+from .spaces import TaskSpace
 
 
 class KnowledgeLevel(str, Enum):

@@ -3,7 +3,8 @@
 A task is a float vector inside per-dimension bounds.  A :class:`TaskSpace` names each position,
 knows its bounds, an *easy point* (where the high expert-knowledge initial distribution sits) and
 the reward range of the environment it belongs to (used for reward scaling).  Built-in spaces are
-looked up by name; users may also describe a space as a dict (see :meth:`TaskSpace.from_spec`).
+looked up by name and built from the environments' facts in :mod:`protocol.benchmark`; users may
+also describe a space as a dict (see :meth:`TaskSpace.from_spec`).
 """
 
 from __future__ import annotations
@@ -15,9 +16,10 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from protocol.benchmark import STUMP_TRACKS, parkour
+
 NAME_PATTERN = re.compile(r"^[A-Za-z_][A-Za-z0-9_]{0,63}$")
 MAX_DIMS = 32
-STUMP_TRACKS_REWARD_RANGE = (-150.0, 350.0)
 
 
 class TaskSpaceError(ValueError):
@@ -152,43 +154,24 @@ def _number(value: Any, what: str) -> float:
     return float(value)
 
 
-def _stump_tracks(name: str, height: tuple[float, float]) -> TaskSpace:
-    return TaskSpace(
-        names=("stump_height", "obstacle_spacing"),
-        low=(height[0], 0.0),
-        high=(height[1], 6.0),
-        easy=(0.0, 6.0),
-        reward_range=STUMP_TRACKS_REWARD_RANGE,
-        name=name,
-    )
-
-
-PARKOUR_REWARD_RANGE = (-150.0, 360.0)
-PARKOUR_CPPN_BOXES = {
-    "easy": ((-0.25, -0.05), (0.8, 1.0), (0.0, 0.2)),
-    "medium": ((-0.35, 0.05), (0.6, 1.0), (-0.1, 0.3)),
-    "hard": ((-1.0, 1.0), (-1.0, 1.0), (-1.0, 1.0)),
-}
+def _stump_tracks(name: str, height: tuple[float, float] | None = None) -> TaskSpace:
+    """Stump Tracks (:data:`protocol.benchmark.STUMP_TRACKS`), with a challenge's stump-height range."""
+    st = STUMP_TRACKS
+    low, high = st.low, st.high
+    if height is not None:
+        low, high = (height[0],) + low[1:], (height[1],) + high[1:]
+    return TaskSpace(st.names, low, high, st.easy, st.reward_range, name)
 
 
 def _parkour(name: str, box: str) -> TaskSpace:
-    """Parkour's six teacher-facing dimensions with one of the paper's CPPN input boxes.
-
-    The original has no easy point (no high expert knowledge) for Parkour, so neither has this.
-    """
-    cppn = PARKOUR_CPPN_BOXES[box]
-    return TaskSpace(
-        names=("cppn_input_0", "cppn_input_1", "cppn_input_2", "creepers_height", "creepers_spacing",
-               "water_level"),
-        low=(cppn[0][0], cppn[1][0], cppn[2][0], 0.0, 0.0, 0.0),
-        high=(cppn[0][1], cppn[1][1], cppn[2][1], 4.0, 5.0, 1.0),
-        reward_range=PARKOUR_REWARD_RANGE,
-        name=name,
-    )
+    """Parkour's six teacher-facing dimensions with one of the paper's CPPN input boxes
+    (:func:`protocol.benchmark.parkour`); like the original, without an easy point."""
+    p = parkour(box)
+    return TaskSpace(p.names, p.low, p.high, p.easy, p.reward_range, name)
 
 
 BUILTIN_SPACES: dict[str, TaskSpace] = {
-    "stump_tracks": _stump_tracks("stump_tracks", (0.0, 3.0)),
+    "stump_tracks": _stump_tracks("stump_tracks"),
     "stump_tracks_mostly_unfeasible": _stump_tracks("stump_tracks_mostly_unfeasible", (0.0, 9.0)),
     "stump_tracks_mostly_trivial": _stump_tracks("stump_tracks_mostly_trivial", (-3.0, 3.0)),
     "parkour": _parkour("parkour", "medium"),

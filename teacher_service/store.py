@@ -25,30 +25,12 @@ from typing import Any, Iterator
 
 import msgpack
 
+from protocol.files import fsync_dir, write_atomically
+
 from .state import pack_state, unpack_state
 
 _HEADER = struct.Struct("<II")
 FSYNC_POLICIES = ("never", "always")
-
-
-def _fsync_dir(path: Path) -> None:
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
-def write_atomically(path: Path, data: bytes, fsync: bool = True) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as f:
-        f.write(data)
-        f.flush()
-        if fsync:
-            os.fsync(f.fileno())
-    os.replace(tmp, path)
-    if fsync:
-        _fsync_dir(path.parent)
 
 
 def read_records(path: Path, truncate_torn_tail: bool = False) -> Iterator[dict[str, Any]]:
@@ -141,7 +123,7 @@ class CurriculumStore:
         self.segment = k
         self._fd = os.open(self._segment_path(k), os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o644)
         if self.fsync:
-            _fsync_dir(self.directory)
+            fsync_dir(self.directory)
 
 
 class DaemonStore:

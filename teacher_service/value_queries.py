@@ -16,13 +16,13 @@ from __future__ import annotations
 import logging
 import queue
 import threading
-import time
 from dataclasses import dataclass
 from typing import Any, Callable
 
 from protocol.errors import TeacherError
 from protocol.keys import Keys
 from protocol.messages import MAX_BATCH, ValueReply, ValueRequest
+from protocol.retry import attempts
 
 log = logging.getLogger("tma.teacher.daemon")
 
@@ -112,13 +112,12 @@ class ValueQueries:
     def _query(self, key: str, payload: bytes, expected: int) -> list[float] | None:
         """One answer within ``timeout_s``; while nobody serves ``key`` (a query then ends at once
         with no reply) it is asked again until the time is up."""
-        deadline = time.monotonic() + self.timeout_s
         try:
-            while not self._stop.is_set():
+            for left in attempts(self.timeout_s, RETRY_PAUSE_S, stop=self._stop):
                 session = self._session
                 if session is None:
                     return None
-                for reply in session.get(key, payload=payload, timeout=max(0.05, deadline - time.monotonic())):
+                for reply in session.get(key, payload=payload, timeout=max(0.05, left)):
                     if reply.ok is None:
                         log.warning("value query %s answered with an error: %r", key,
                                     reply.err.payload.to_bytes()[:200])
@@ -128,9 +127,6 @@ class ValueQueries:
                         log.warning("value query %s: %d values for %d tasks", key, len(values), expected)
                         return None
                     return values
-                if time.monotonic() + RETRY_PAUSE_S >= deadline:
-                    return None
-                time.sleep(RETRY_PAUSE_S)
         except TeacherError as exc:
             log.warning("value query %s: bad reply: %s", key, exc)
         return None

@@ -1,4 +1,7 @@
-"""Entry point of the ``tma`` command; each service adds its own sub-commands."""
+"""Entry point of the ``tma`` command: each service adds its own sub-commands.
+
+The student's get the in-process teacher of ``--teacher local:NAME`` from here
+(``tma.local_teacher``), since student_service may not import teacher_service."""
 
 from __future__ import annotations
 
@@ -6,6 +9,8 @@ import argparse
 import os
 import sys
 from typing import Sequence
+
+from .local_teacher import local_teacher
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -16,7 +21,7 @@ def build_parser() -> argparse.ArgumentParser:
     from env_service import cli as env_cli
     env_cli.add_parser(sub)
     from student_service import cli as student_cli
-    student_cli.add_parser(sub)
+    student_cli.add_parser(sub, local_teacher=local_teacher)
     from protocol import router
     router.add_parser(sub)
     from benchmark import cli as bench_cli

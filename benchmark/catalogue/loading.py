@@ -12,10 +12,10 @@ from types import MappingProxyType
 from typing import Any, Iterable, Mapping
 
 from teacher_service.knowledge import KnowledgeLevel
-from teacher_service.spaces import NAME_PATTERN, TaskSpaceError, resolve_space
+from teacher_service.spaces import NAME_PATTERN
 from teacher_service.teachers.registry import TEACHERS
 
-from .model import (_SAFE, ALGOS, LEVELS, ENVS, CatalogueError, Experiment, Profile, StudentVariant, _freeze,
+from .model import (_SAFE, ALGOS, LEVELS, CatalogueError, Experiment, Profile, StudentVariant, _freeze,
                     _validated_teacher_hp)
 
 try:  # Python 3.11+
@@ -82,7 +82,8 @@ _EXPERIMENT_KEYS = {"title", "tables", "short", "env", "space", "bounds", "easy"
                     "grid_best", "available", "unavailable_reason"}
 
 
-def _parse_experiment(name: str, t: Mapping[str, Any], top: Mapping[str, Any]) -> Experiment:
+def _parse_experiment(name: str, t: Mapping[str, Any], top: Mapping[str, Any],
+                      profiles: Mapping[str, Profile]) -> Experiment:
     where = f"experiments.{name}"
     if not NAME_PATTERN.match(name):
         raise CatalogueError(f"{where}: invalid experiment name (letters, digits, '_')")
@@ -154,7 +155,8 @@ def _parse_experiment(name: str, t: Mapping[str, Any], top: Mapping[str, Any]) -
         grid_best=None if grid_best is None else _freeze({k: _freeze(v) for k, v in grid_best.items()}),
         available=bool(t.get("available", True)), unavailable_reason=str(t.get("unavailable_reason", "")),
         rugged_seed_offset=int(top.get("rugged_seed_offset", 200_000)),
-        scale_reward=bool(top.get("scale_reward", False)), monitor_samples=int(top.get("monitor_samples", 100)))
+        scale_reward=bool(top.get("scale_reward", False)), monitor_samples=int(top.get("monitor_samples", 100)),
+        profiles=_freeze(profiles))
 
 
 def _validate_structure(exp: Experiment) -> None:
@@ -197,28 +199,6 @@ def _validate_structure(exp: Experiment) -> None:
             raise CatalogueError(f"{where}: variant {s.label!r} is not filesystem-safe")
 
 
-def _validate_available(exp: Experiment) -> None:
-    """Checks for a runnable entry: env, task space and its bounds as teacher_service knows them."""
-    where = f"experiment {exp.name!r}"
-    if exp.env not in ENVS:
-        raise CatalogueError(f"{where}: unknown env {exp.env!r}; available: {', '.join(ENVS)}")
-    try:
-        space = resolve_space(exp.space)
-    except TaskSpaceError as exc:
-        raise CatalogueError(f"{where}: {exc}") from None
-    if tuple(exp.bounds) != space.names:
-        raise CatalogueError(f"{where}: dimensions {list(exp.bounds)} differ from space {exp.space!r}'s "
-                             f"{list(space.names)}")
-    for (dim, (lo, hi)), s_lo, s_hi in zip(exp.bounds.items(), space.low, space.high):
-        if (lo, hi) != (s_lo, s_hi):
-            raise CatalogueError(f"{where}: bounds of {dim!r} are [{lo}, {hi}] in the catalogue but "
-                                 f"[{s_lo}, {s_hi}] in space {exp.space!r}")
-    if exp.easy is not None and tuple(exp.easy) != tuple(space.easy or ()):
-        raise CatalogueError(f"{where}: easy point {list(exp.easy)} differs from space {exp.space!r}'s {space.easy}")
-    if "high" in exp.levels and space.easy is None:
-        raise CatalogueError(f"{where}: level 'high' needs an easy point, and space {exp.space!r} has none")
-
-
 def catalogue_from_dict(data: Mapping[str, Any]) -> tuple[dict[str, Profile], dict[str, Experiment]]:
     """Parse and check catalogue data (the TOML's content); raises CatalogueError."""
     if data.get("schema") != 1:
@@ -235,10 +215,10 @@ def catalogue_from_dict(data: Mapping[str, Any]) -> tuple[dict[str, Profile], di
     experiments = {}
     shorts: dict[str, str] = {}
     for name, t in _need(data, "experiments", dict, "catalogue").items():
-        exp = _parse_experiment(name, t, data)
+        exp = _parse_experiment(name, t, data, profiles)
         _validate_structure(exp)
         if exp.available:
-            _validate_available(exp)
+            exp.check_runnable()
         if exp.short in shorts:
             raise CatalogueError(f"experiments {shorts[exp.short]!r} and {name!r} share the short code {exp.short!r}")
         shorts[exp.short] = name

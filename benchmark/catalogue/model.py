@@ -1,8 +1,10 @@
 """The typed catalogue: profiles, experiments and the runs they expand into.
 
 :class:`Experiment` expands into :class:`RunSpec` records, one per (student variant, level,
-teacher, [grid point,] seed); :mod:`.loading` parses ``experiments.toml`` into these types and
-checks them against the teacher registry and the task spaces of ``teacher_service``.
+teacher, [grid point,] seed), in a profile of the catalogue it was read from (``profiles``);
+``Experiment.check_runnable`` checks its env, task space and bounds against ``teacher_service``.
+This module imports nothing of the catalogue's: :mod:`.loading` parses ``experiments.toml`` into
+these types and checks the rest (teachers, levels, hyperparameters).
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Any, Iterable, Mapping, Sequence
 
+from teacher_service.spaces import TaskSpaceError, resolve_space
 from teacher_service.teachers.base import HyperparameterError
 from teacher_service.teachers.registry import TEACHERS
 
@@ -106,6 +109,8 @@ class Experiment:
     rugged_seed_offset: int = 200_000
     scale_reward: bool = False
     monitor_samples: int = 100
+    # the profiles of the catalogue the experiment was read from, by name
+    profiles: Mapping[str, Profile] = field(default_factory=lambda: MappingProxyType({}), repr=False)
 
     # -------------------------------------------------------------------------- queries
 
@@ -135,10 +140,38 @@ class Experiment:
                 f"experiment {self.name!r}: {self.unavailable_reason or 'not available yet'}")
 
     def validate(self) -> None:
-        """Check the experiment against the teacher registry and task spaces; raises CatalogueError."""
-        from .loading import _validate_available
+        """Check that the experiment is available and runnable; raises CatalogueError."""
         self.check_available()
-        _validate_available(self)
+        self.check_runnable()
+
+    def check_runnable(self) -> None:
+        """Check the env, the task space and its bounds as teacher_service knows them; raises CatalogueError."""
+        where = f"experiment {self.name!r}"
+        if self.env not in ENVS:
+            raise CatalogueError(f"{where}: unknown env {self.env!r}; available: {', '.join(ENVS)}")
+        try:
+            space = resolve_space(self.space)
+        except TaskSpaceError as exc:
+            raise CatalogueError(f"{where}: {exc}") from None
+        if tuple(self.bounds) != space.names:
+            raise CatalogueError(f"{where}: dimensions {list(self.bounds)} differ from space {self.space!r}'s "
+                                 f"{list(space.names)}")
+        for (dim, (lo, hi)), s_lo, s_hi in zip(self.bounds.items(), space.low, space.high):
+            if (lo, hi) != (s_lo, s_hi):
+                raise CatalogueError(f"{where}: bounds of {dim!r} are [{lo}, {hi}] in the catalogue but "
+                                     f"[{s_lo}, {s_hi}] in space {self.space!r}")
+        if self.easy is not None and tuple(self.easy) != tuple(space.easy or ()):
+            raise CatalogueError(f"{where}: easy point {list(self.easy)} differs from space {self.space!r}'s "
+                                 f"{space.easy}")
+        if "high" in self.levels and space.easy is None:
+            raise CatalogueError(f"{where}: level 'high' needs an easy point, and space {self.space!r} has none")
+
+    def get_profile(self, name: str) -> Profile:
+        """The profile ``name`` of the experiment's catalogue; raises CatalogueError."""
+        try:
+            return self.profiles[name]
+        except KeyError:
+            raise CatalogueError(f"unknown profile {name!r}; known profiles: {', '.join(self.profiles)}") from None
 
     # -------------------------------------------------------------------------- expansion
 
@@ -153,8 +186,7 @@ class Experiment:
         has none).  Order: variant, level, teacher, grid point, seed.
         """
         self.validate()
-        from .loading import get_profile
-        prof = get_profile(profile)
+        prof = self.get_profile(profile)
         level_list = self._pick(levels, self.levels, "level")
         teacher_set = set(self._pick(teachers, self.teacher_names, "teacher"))
         variant_set = set(self._pick(variants, self.variants, "variant"))

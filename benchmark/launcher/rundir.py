@@ -25,6 +25,8 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, Iterator, Sequence
 
+from protocol.files import write_atomically
+
 FORMAT = "tma-bench-run/1"
 MANIFEST = "manifest.json"
 FAILURES = "failures.jsonl"
@@ -119,9 +121,7 @@ class BenchRunDir:
                     manifest["experiments"].append(name)
             manifest.setdefault("launches", []).append({"time": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
                                                         "code_version": code_version(), "host": platform.node()})
-            tmp = self.path / (MANIFEST + ".tmp")
-            tmp.write_text(json.dumps(manifest, indent=2))
-            os.replace(tmp, self.path / MANIFEST)
+            write_atomically(self.path / MANIFEST, json.dumps(manifest, indent=2))
             return manifest
 
     # ---------------------------------------------------------------------------------- runs

@@ -28,6 +28,8 @@ import uuid
 from pathlib import Path
 from typing import Any, Sequence
 
+from protocol.files import write_atomically
+
 from .execute import run_plan, start_daemon
 from .plan import LEVELS, build_plan
 from .stats import all_tables, ordered_teachers
@@ -142,9 +144,7 @@ class _Clock:
 
 
 def _write_json(path: Path, data: Any) -> None:
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(json.dumps(data, indent=1))
-    os.replace(tmp, path)
+    write_atomically(path, json.dumps(data, indent=1))
 
 
 def run_from_args(args: argparse.Namespace) -> int:

@@ -31,37 +31,24 @@ Challenges (``CHALLENGES``):
   spreads diagonally (the paper pools 2 bodies x 2 learners); each profile is a separate run and
   the table pools all of them (seeds x profiles).
 
-Also here: ``stump_tracks_student``, the demo's student (no floor), used by
-``student_service.synthetic_worker``.
+The base is ``student_service.synthetic_stump_tracks.stump_tracks_student`` (the demo's student,
+no floor), re-exported here with its space bounds.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any, Mapping, Sequence
+from typing import Mapping, Sequence
 
 import numpy as np
 
 from student_service.synthetic import (MIN_EPISODE_LENGTH, RETURN_MAX, RETURN_MIN, SUCCESS_RETURN, EpisodeResult,
                                        SyntheticStudent, grid_test_set)
+from student_service.synthetic_stump_tracks import STUMP_HIGH, STUMP_LOW, stump_tracks_student
 
-STUMP_LOW, STUMP_HIGH = (0.0, 0.0), (3.0, 6.0)
-STUMP_EASY = (0.0, 6.0)
 FLOOR_HEIGHT = 0.3  # top of the lowest row of cells
-TEST_SET = grid_test_set(STUMP_LOW, STUMP_HIGH, 10)
+TEST_SET = grid_test_set(STUMP_LOW, STUMP_HIGH)
 TEST_SET.setflags(write=False)
-
-
-def stump_tracks_unfeasible(centres: np.ndarray) -> np.ndarray:
-    """Cells of tall stumps packed close together: no walker gets through them."""
-    return centres[:, 0] / 3.0 - centres[:, 1] / 6.0 > 0.4
-
-
-def stump_tracks_student(seed: int, **overrides: Any) -> SyntheticStudent:
-    """The demo's proxy of a walker on Stump Tracks: tall stumps packed close together are unfeasible."""
-    kwargs: dict[str, Any] = dict(seed=seed, easy_point=STUMP_EASY, unfeasible=stump_tracks_unfeasible)
-    kwargs.update(overrides)
-    return SyntheticStudent(STUMP_LOW, STUMP_HIGH, **kwargs)
 
 
 def floor_cells(centres: np.ndarray) -> np.ndarray:

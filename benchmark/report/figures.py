@@ -21,12 +21,12 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from protocol.benchmark import STUMP_TRACKS, SUCCESS_THRESHOLD
+
 from .analysis import Analysis, Population
 from .labels import BASELINE, ek_label, experiment_label, teacher_colour, teacher_label
 from .model import POOLED, Run
 from .stats import describe, significant
-
-MASTERY_RETURN = 230.0
 
 
 @dataclass(frozen=True)
@@ -176,13 +176,14 @@ def training_returns(analysis: Analysis, experiment: str, variant: str, out: Pat
             colour = teacher_colour(pop.key.teacher)
             ax.plot(x, mean, color=colour, ls="--" if borrowed else "-", lw=1.3, label=teacher_label(pop.key.teacher))
             ax.fill_between(x, mean - se, mean + se, color=colour, alpha=0.2, lw=0)
-        ax.axhline(MASTERY_RETURN, color="black", ls=":", lw=0.8)
+        ax.axhline(SUCCESS_THRESHOLD, color="black", ls=":", lw=0.8)
         _style_panel(ax, f"{_variant_title(experiment, variant)}, {ek_label(ek)}", xlabel, "training episode return")
     fig.tight_layout()
     path = save(fig, plt, out / f"training_returns_{safe_name(experiment, variant)}.png", dpi)
     return FigureFile(path, f"Training returns: {_variant_title(experiment, variant)}",
                       f"Mean return of the training episodes ending in each window of {width:,} steps, per run, "
-                      "then mean over seeds ± standard error. Dotted line: the mastery return (230).", "training")
+                      f"then mean over seeds ± standard error. Dotted line: the mastery return ({SUCCESS_THRESHOLD:g}).",
+                      "training")
 
 
 # ----------------------------------------------------------------------------------- heatmaps
@@ -232,12 +233,13 @@ def return_heatmaps(analysis: Analysis, experiment: str, variant: str, ek: str, 
                              squeeze=False, layout="constrained")
     flat = list(axes.flat)
     all_returns = np.concatenate([r.ravel() for _, _, r in panels])
-    vmin, vmax = min(float(all_returns.min()), -150.0), max(float(all_returns.max()), 350.0)
+    low, high = STUMP_TRACKS.reward_range
+    vmin, vmax = min(float(all_returns.min()), low), max(float(all_returns.max()), high)
     mesh = None
     for ax, (pop, tasks, returns) in zip(flat, panels):
         names = list(tasks[0])[:2]
         mean = returns.mean(axis=0)
-        mastered = (returns > MASTERY_RETURN).mean(axis=0) >= 0.5
+        mastered = (returns > SUCCESS_THRESHOLD).mean(axis=0) >= 0.5
         layout = _grid_layout(tasks, names)
         px = np.array([t[names[0]] for t in tasks])
         py = np.array([t[names[1]] for t in tasks])
@@ -250,7 +252,7 @@ def return_heatmaps(analysis: Analysis, experiment: str, variant: str, ek: str, 
         else:
             mesh = ax.scatter(px, py, c=mean, cmap="RdYlGn", vmin=vmin, vmax=vmax, s=40)
         ax.scatter(px[mastered], py[mastered], s=6, color="black")
-        pct = 100.0 * float(np.mean(returns > MASTERY_RETURN))
+        pct = 100.0 * float(np.mean(returns > SUCCESS_THRESHOLD))
         ax.set_title(f"{teacher_label(pop.key.teacher)} (n={len(returns)}): {pct:.0f}% mastered", fontsize=9)
         ax.set_xlabel(names[0])
         ax.set_ylabel(names[1])
@@ -261,5 +263,5 @@ def return_heatmaps(analysis: Analysis, experiment: str, variant: str, ek: str, 
     path = save(fig, plt, out / f"test_returns_{safe_name(experiment, variant, ek)}.png", dpi)
     return FigureFile(path, f"Final test returns: {_variant_title(experiment, variant)}, {ek_label(ek)}",
                       "Return of the last evaluation on each test task, mean over seeds; a black dot marks the tasks "
-                      "at least half the seeds master (return > 230). Panel titles give the share of (seed, task) "
-                      "pairs mastered.", "heatmap")
+                      f"at least half the seeds master (return > {SUCCESS_THRESHOLD:g}). Panel titles give the share "
+                      "of (seed, task) pairs mastered.", "heatmap")

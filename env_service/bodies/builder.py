@@ -175,9 +175,6 @@ class Walker:
                 out.append(1.0 if contacts[ci] > 0 else 0.0)
         return out
 
-    def joint_angles(self) -> list[float]:
-        return [pb.angle - pa.angle for pa, pb in self._motor_bodies]
-
 
 def _mixed_friction(box2d_friction: float) -> float:
     # pymunk multiplies the two coefficients; Box2D takes sqrt(f1 * f2). Pick the part's

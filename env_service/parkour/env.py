@@ -54,7 +54,6 @@ from env_service.constants import (
     MAX_EPISODE_STEPS,
     SCALE,
     SUBSTEPS,
-    SUCCESS_RETURN,
     TERRAIN_HEIGHT,
     TORQUE_PENALTY,
     VIEWPORT_H,
@@ -78,6 +77,7 @@ from env_service.parkour.tasks import DEFAULT_TASK, validate_task
 from env_service.parkour.water import Water
 from env_service.parkour.world import SOLID_DEPTH, TerrainShapes, track_contacts
 from env_service.stepping import step_space
+from protocol.benchmark import SUCCESS_THRESHOLD
 
 _VX_SCALE = 0.3 * (VIEWPORT_W / SCALE) / FPS
 _VY_SCALE = 0.3 * (VIEWPORT_H / SCALE) / FPS
@@ -328,7 +328,7 @@ class ParkourEnv(gym.Env):
     def _info(self) -> dict[str, Any]:
         return {
             "return": self.episode_return,
-            "success": self.episode_return > SUCCESS_RETURN,
+            "success": self.episode_return > SUCCESS_THRESHOLD,
             "x": self.walker.head.position.x,
             "steps": self.steps,
             "dead": self.dead,

@@ -17,9 +17,9 @@ from collections.abc import Mapping
 
 from env_service.parkour.constants import DEFAULT_CPPN_SCALE, DEFAULT_CREEPERS_WIDTH
 from env_service.tasks import merge_task
+from protocol.benchmark import parkour
 
-PARAM_NAMES = ("cppn_input_0", "cppn_input_1", "cppn_input_2", "creepers_height", "creepers_spacing",
-               "water_level")
+PARAM_NAMES = parkour().names
 OPTION_NAMES = ("creepers_width", "terrain_cppn_scale")
 ALL_NAMES = PARAM_NAMES + OPTION_NAMES
 
@@ -28,29 +28,10 @@ DEFAULT_TASK = {"cppn_input_0": -0.15, "cppn_input_1": 0.8, "cppn_input_2": 0.1,
                 "creepers_spacing": 5.0, "water_level": 0.0,
                 "creepers_width": DEFAULT_CREEPERS_WIDTH, "terrain_cppn_scale": DEFAULT_CPPN_SCALE}
 
-# The CPPN input boxes of the paper (APP C.4); "medium" is the benchmark's.
-CPPN_BOXES = {
-    "easy": ((-0.25, -0.05), (0.8, 1.0), (0.0, 0.2)),
-    "medium": ((-0.35, 0.05), (0.6, 1.0), (-0.1, 0.3)),
-    "hard": ((-1.0, 1.0), (-1.0, 1.0), (-1.0, 1.0)),
-}
-CREEPERS_HEIGHT_BOUNDS = (0.0, 4.0)
-CREEPERS_SPACING_BOUNDS = (0.0, 5.0)
-WATER_LEVEL_BOUNDS = (0.0, 1.0)
-# Episodic-return range that teachers scale returns with (the original's [-150, 360]).
-RETURN_RANGE = (-150.0, 360.0)
-
 
 def bounds(box: str = "medium") -> dict[str, tuple[float, float]]:
     """The benchmark bounds of the six teacher-facing dimensions, with the given CPPN input box."""
-    try:
-        cppn = CPPN_BOXES[box]
-    except KeyError:
-        raise ValueError(f"unknown CPPN input box {box!r}; known: {', '.join(CPPN_BOXES)}") from None
-    out = {f"cppn_input_{i}": cppn[i] for i in range(3)}
-    out.update(creepers_height=CREEPERS_HEIGHT_BOUNDS, creepers_spacing=CREEPERS_SPACING_BOUNDS,
-               water_level=WATER_LEVEL_BOUNDS)
-    return out
+    return parkour(box).bounds
 
 
 def validate_task(task, base: Mapping[str, float] | None = None) -> dict[str, float]:

@@ -8,8 +8,9 @@ import pytest
 from benchmark.proxy.execute import run_in_process, run_one
 from benchmark.proxy.plan import RunSpec, build_plan, teachers_for_level
 from benchmark.proxy.students import (BASE_PROFILE, CHALLENGES, DIVERSE_PROFILES, TEST_SET, make_student,
-                                      reset_points, stump_tracks_student)
+                                      reset_points)
 from student_service.synthetic import SUCCESS_RETURN
+from student_service.synthetic_stump_tracks import stump_tracks_student
 from teacher_service.knowledge import KnowledgeLevel
 from teacher_service.local import LocalTeacher
 from teacher_service.rugged import RuggedTransform

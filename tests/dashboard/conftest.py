@@ -13,8 +13,8 @@ from typing import Any, Callable
 
 import pytest
 
-from benchmark.proxy.students import stump_tracks_student
 from protocol import TeacherClient
+from student_service.synthetic_stump_tracks import stump_tracks_student
 from teacher_service.launcher import DaemonProcess, free_tcp_port
 
 WEB_STACK_MISSING = "the dashboard extra is not installed (pip install '.[dashboard]')"

@@ -7,9 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from benchmark.proxy.students import stump_tracks_student
 from dashboard import model
 from protocol.messages import MonitorMessage, MonitorReport
+from student_service.synthetic_stump_tracks import stump_tracks_student
 from teacher_service.local import LocalTeacher
 
 

@@ -99,7 +99,7 @@ def test_spawn_out_of_reach_of_the_ground_only_closes_the_joints():
         a = walker.bodies[j.parent].local_to_world(j.parent_anchor)
         b = walker.bodies[j.child].local_to_world(j.child_anchor)
         assert a.get_distance(b) < 5e-3
-    knees = [a for a in walker.joint_angles()[1::2]]
+    knees = [walker.bodies[j.child].angle - walker.bodies[j.parent].angle for j in spec.motors[1::2]]
     assert all(-0.1 - spec.limit_slack - 1e-3 < k < -0.1 + spec.limit_slack + 1e-3 for k in knees)
     assert all(v.length == 0.0 for v in (b.velocity for b in walker.bodies.values()))
 

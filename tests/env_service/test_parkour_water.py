@@ -334,7 +334,9 @@ def test_the_fish_and_the_amphibian():
     # Spawned 9 px + 1 m above the pad, no push; the reset step (before any water force) drops it 2 mm.
     assert fish.walker.head.position.y == pytest.approx(3.3333 + 9 / 30 + 1.0 - 0.0017, abs=2e-4)
     assert fish.walker.head.position.x == pytest.approx(20 * 14 / 30 / 2, abs=1e-9)
-    assert fish.walker.joint_angles()[3] == pytest.approx(-0.2 * math.pi)  # the fin's spawn angle...
+    fin = fish.walker.spec.motors[3]
+    fin_angle = fish.walker.bodies[fin.child].angle - fish.walker.bodies[fin.parent].angle
+    assert fin_angle == pytest.approx(-0.2 * math.pi)  # the fin's spawn angle...
     assert obs[6 + 9] == pytest.approx(0.0, abs=1e-6)  # ... reads 0
     masses = [round(b.mass, 3) for b in fish.walker.bodies.values()]
     assert masses == [0.845, 0.370, 0.229, 0.053, 0.044]  # PARKOUR.md §10.2
