@@ -1,17 +1,16 @@
 """Env-worker messages of protocol v1: spec, reset and batched step, with strict validation.
 
 An env worker hosts ``num_envs`` copies of one environment under ``<root>/v1/env/<worker_id>/{spec,
-reset,step}``.  Every message is a msgpack map with ``"v": 1`` and is decoded with the same strict
-helpers as the teacher messages (:mod:`protocol.messages`): exactly the known fields, each with its
-type and bounds, else ``BAD_REQUEST``.
+reset,step}``.  Every message is a msgpack map with ``"v": 1``, declared and decoded with the codec
+of :mod:`protocol.messages`: exactly the known fields, each with its type and bounds, else
+``BAD_REQUEST``.  The public message classes hold numpy arrays; each has a private wire struct
+that is what goes on the wire.
 
 Wire format of arrays.  Observations, actions and rewards travel as raw little-endian bytes in a
 map ``{"shape": [n, d], "data": <bytes>}``: float32 for observations and actions (the spaces'
 dtype), float64 for rewards (what a gymnasium env returns, so remote rewards are bitwise the local
-ones).  Measured on 8 x 24 observations: 7 us to pack, unpack and rebuild the array from bytes
-against 58 us from nested lists, and 776 against 1758 bytes.  Flags (terminated, truncated) are
-lists of bools; per-env infos are small maps (numbers, bools, strings and one level of nested maps,
-e.g. the task).
+ones).  Decoded arrays are writable copies.  Flags (terminated, truncated) are lists of bools;
+per-env infos are small maps (numbers, bools, strings and one level of nested maps, e.g. the task).
 
 Requests that change env state (reset, step) carry ``client`` and ``seq``.  A worker remembers the
 last reply per client: a request re-sent with the same (client, seq) after a lost reply gets that
@@ -30,14 +29,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any, Mapping, Sequence
+from typing import Any, Literal, Mapping, Sequence, Union
 
+import msgspec
 import numpy as np
 
 from .errors import BadRequest
-from .keys import PROTOCOL_VERSION
-from .messages import (MAX_BATCH, MAX_DIMS, _bool, _fields, _float, _int, _list, _map, _name,
-                       _optional, _text, pack, unpack)
+from .codec import MAX_BATCH, Message, convert_as, decode_as, int_in, list_of, map_of
+from .messages import MAX_DIMS, Finite, Key, Name, Seq, Text
 
 AUTORESET_MODE = "next_step"
 ACTION_BOUNDS = "clip"
@@ -47,96 +46,39 @@ MAX_SEED = 2**63 - 1
 OBS_DTYPE = np.dtype("<f4")
 ACTION_DTYPE = np.dtype("<f4")
 REWARD_DTYPE = np.dtype("<f8")
-_DTYPE_NAMES = {"float32": OBS_DTYPE, "float64": REWARD_DTYPE}
 
 
-# ----------------------------------------------------------------------------------- checkers
+# ----------------------------------------------------------------------------------- field types
 
-def _bound(value: Any, path: str) -> float:
-    """A space bound: a number, infinite allowed, NaN not."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise BadRequest(f"{path} must be a number, got {type(value).__name__}")
-    value = float(value)
-    if math.isnan(value):
-        raise BadRequest(f"{path} must not be NaN")
-    return value
+Task = map_of(Key, Finite, 1, MAX_DIMS, noun="parameters")  # named task parameters; the worker checks the names
+_Scalar = Union[bool, int, float, None, Text]  # floats may be inf or NaN: an info reports, it does not command
+Info = map_of(Key, Union[bool, int, float, None, Text, map_of(Key, _Scalar, 0, MAX_INFO_KEYS)], 0, MAX_INFO_KEYS)
+_Dim = int_in(0, max(MAX_BATCH, MAX_OBS_DIM))
+Flags = list_of(bool, 1, MAX_BATCH)
 
 
-def _key(value: Any, path: str) -> str:
-    if not isinstance(value, str) or not 0 < len(value) <= 64:
-        raise BadRequest(f"{path}: keys must be strings of 1-64 characters, got {value!r}")
-    return value
+class _Array2(msgspec.Struct, forbid_unknown_fields=True):
+    shape: list_of(_Dim, 2, 2)
+    data: bytearray
 
 
-def _task(value: Any, path: str) -> dict[str, float]:
-    """Named task parameters; which names an env accepts is the worker's check."""
-    value = _map(value, path)
-    if not 0 < len(value) <= MAX_DIMS:
-        raise BadRequest(f"{path} must hold 1 to {MAX_DIMS} parameters, got {len(value)}")
-    return {_key(k, path): _float(v, f"{path}.{k}") for k, v in value.items()}
+class _Array1(msgspec.Struct, forbid_unknown_fields=True):
+    shape: list_of(_Dim, 1, 1)
+    data: bytearray
 
 
-_SCALARS = (bool, int, float, type(None))  # floats may be inf or NaN: an info reports, it does not command
-
-
-def _info_map(value: Any, path: str, nested: bool) -> dict[str, Any]:
-    # Checked on every step reply, so the common case (plain scalars) stays on a short path.
-    value = _map(value, path)
-    if len(value) > MAX_INFO_KEYS:
-        raise BadRequest(f"{path} holds more than {MAX_INFO_KEYS} entries")
-    for k, v in value.items():
-        if not isinstance(k, str) or not 0 < len(k) <= 64:
-            raise BadRequest(f"{path}: keys must be strings of 1-64 characters, got {k!r}")
-        if isinstance(v, _SCALARS):
-            continue
-        if isinstance(v, str):
-            _text(v, f"{path}.{k}")
-        elif nested and isinstance(v, dict):
-            _info_map(v, f"{path}.{k}", nested=False)
-        else:
-            raise BadRequest(f"{path}.{k} must be a number, bool, string, nil or a flat map, "
-                             f"got {type(v).__name__}")
-    return value
-
-
-def _info(value: Any, path: str) -> dict[str, Any]:
-    return _info_map(value, path, nested=True)
-
-
-def _array_checker(dtype: np.dtype, ndim: int) -> Any:
-    """``{"shape": [...], "data": bytes}`` -> a writable numpy array of ``dtype``."""
-    def check(value: Any, path: str) -> np.ndarray:
-        f = _fields(_map(value, path), path, {"shape": _list(_int(0, max(MAX_BATCH, MAX_OBS_DIM)), ndim, ndim),
-                                              "data": _bytes})
-        shape = tuple(f["shape"])
-        expected = math.prod(shape) * dtype.itemsize
-        if len(f["data"]) != expected:
-            raise BadRequest(f"{path}: {len(f['data'])} bytes do not hold shape {list(shape)} of {dtype.name} "
-                             f"({expected} bytes)")
-        return np.frombuffer(f["data"], dtype=dtype).reshape(shape).copy()
-    return check
-
-
-def _bytes(value: Any, path: str) -> bytes:
-    if not isinstance(value, (bytes, bytearray)):
-        raise BadRequest(f"{path} must be binary, got {type(value).__name__}")
-    return bytes(value)
-
-
-def _array_wire(array: np.ndarray, dtype: np.dtype) -> dict[str, Any]:
+def _to_wire(array: np.ndarray, dtype: np.dtype, wire: type) -> Any:
     array = np.ascontiguousarray(array, dtype=dtype)
-    return {"shape": list(array.shape), "data": array.tobytes()}
+    return wire(list(array.shape), array.tobytes())
 
 
-_obs_batch = _array_checker(OBS_DTYPE, 2)
-_action_batch = _array_checker(ACTION_DTYPE, 2)
-_reward_batch = _array_checker(REWARD_DTYPE, 1)
-
-
-def _dtype_name(value: Any, path: str) -> str:
-    if value not in _DTYPE_NAMES:
-        raise BadRequest(f"{path} must be one of {sorted(_DTYPE_NAMES)}, got {value!r}")
-    return value
+def _from_wire(wire: _Array1 | _Array2, dtype: np.dtype, path: str) -> np.ndarray:
+    """The writable array ``wire`` holds (its bytes are a fresh bytearray: no further copy)."""
+    expected = math.prod(wire.shape) * dtype.itemsize
+    if len(wire.data) != expected:
+        raise BadRequest(f"{path}: {len(wire.data)} bytes do not hold shape {wire.shape} of {dtype.name} "
+                         f"({expected} bytes)")
+    return np.frombuffer(wire.data, dtype=dtype).reshape(wire.shape)
 
 
 def _count(n: int, items: Sequence[Any] | np.ndarray, what: str) -> None:
@@ -145,6 +87,13 @@ def _count(n: int, items: Sequence[Any] | np.ndarray, what: str) -> None:
 
 
 # ----------------------------------------------------------------------------------- spec
+
+class _BoxWire(msgspec.Struct, forbid_unknown_fields=True):
+    shape: list_of(int_in(1, MAX_OBS_DIM), 1, 4)
+    low: list_of(float, 1, MAX_OBS_DIM)  # infinite allowed, NaN not (checked by BoxSpec)
+    high: list_of(float, 1, MAX_OBS_DIM)
+    dtype: Literal["float32", "float64"]
+
 
 @dataclass(frozen=True)
 class BoxSpec:
@@ -158,17 +107,29 @@ class BoxSpec:
     def to_wire(self) -> dict[str, Any]:
         return {"shape": list(self.shape), "low": list(self.low), "high": list(self.high), "dtype": self.dtype}
 
+    def _wire(self) -> _BoxWire:
+        return _BoxWire(list(self.shape), list(self.low), list(self.high), self.dtype)  # type: ignore[arg-type]
+
     @classmethod
     def from_wire(cls, value: Any, path: str = "space") -> "BoxSpec":
-        f = _fields(_map(value, path), path, {"shape": _list(_int(1, MAX_OBS_DIM), 1, 4),
-                                              "low": _list(_bound, 1, MAX_OBS_DIM),
-                                              "high": _list(_bound, 1, MAX_OBS_DIM), "dtype": _dtype_name})
-        size = math.prod(f["shape"])
-        if len(f["low"]) != size or len(f["high"]) != size:
-            raise BadRequest(f"{path}: low/high must hold {size} values for shape {f['shape']}")
-        if any(lo > hi for lo, hi in zip(f["low"], f["high"])):
+        return cls._from(convert_as(value, _BoxWire, path), path)
+
+    @classmethod
+    def _from(cls, w: _BoxWire, path: str) -> "BoxSpec":
+        for name, bounds in (("low", w.low), ("high", w.high)):
+            nan = next((i for i, x in enumerate(bounds) if math.isnan(x)), None)
+            if nan is not None:
+                raise BadRequest(f"{path}.{name}[{nan}] must not be NaN")
+        size = math.prod(w.shape)
+        if len(w.low) != size or len(w.high) != size:
+            raise BadRequest(f"{path}: low/high must hold {size} values for shape {w.shape}")
+        if any(lo > hi for lo, hi in zip(w.low, w.high)):
             raise BadRequest(f"{path}: a low bound exceeds its high bound")
-        return cls(tuple(f["shape"]), f["low"], f["high"], f["dtype"])
+        return cls(tuple(w.shape), w.low, w.high, w.dtype)
+
+
+class _SpecRequestWire(Message):
+    pass
 
 
 @dataclass(frozen=True)
@@ -176,13 +137,26 @@ class EnvSpecRequest:
     """Asks a worker what it serves; carries only the version (an empty payload is accepted too)."""
 
     def encode(self) -> bytes:
-        return pack({"v": PROTOCOL_VERSION})
+        return _SpecRequestWire().encode()
 
     @classmethod
     def decode(cls, data: bytes) -> "EnvSpecRequest":
         if data:
-            _fields(unpack(data), "env_spec", {})
+            decode_as(_SpecRequestWire, data, "env_spec")
         return cls()
+
+
+class _SpecWire(Message):
+    worker_id: Name
+    env: Name
+    body: Name
+    num_envs: int_in(1, MAX_BATCH)
+    observation: _BoxWire
+    action: _BoxWire
+    max_episode_steps: int_in(1, 2**31 - 1)
+    task_names: list_of(Key, 0, MAX_DIMS)
+    autoreset_mode: Literal["next_step"]
+    action_bounds: Literal["clip"]
 
 
 @dataclass(frozen=True)
@@ -201,27 +175,26 @@ class EnvSpec:
     action_bounds: str = ACTION_BOUNDS
 
     def encode(self) -> bytes:
-        return pack({"v": PROTOCOL_VERSION, "worker_id": self.worker_id, "env": self.env, "body": self.body,
-                     "num_envs": self.num_envs, "observation": self.observation.to_wire(),
-                     "action": self.action.to_wire(), "max_episode_steps": self.max_episode_steps,
-                     "task_names": list(self.task_names), "autoreset_mode": self.autoreset_mode,
-                     "action_bounds": self.action_bounds})
+        return _SpecWire(self.worker_id, self.env, self.body, self.num_envs, self.observation._wire(),
+                         self.action._wire(), self.max_episode_steps, list(self.task_names),
+                         self.autoreset_mode, self.action_bounds).encode()  # type: ignore[arg-type]
 
     @classmethod
     def decode(cls, data: bytes) -> "EnvSpec":
-        f = _fields(unpack(data), "env_spec_reply", {
-            "worker_id": _name, "env": _name, "body": _name, "num_envs": _int(1, MAX_BATCH),
-            "observation": BoxSpec.from_wire, "action": BoxSpec.from_wire,
-            "max_episode_steps": _int(1, 2**31 - 1), "task_names": _list(_key, 0, MAX_DIMS),
-            "autoreset_mode": _text, "action_bounds": _text})
-        if f["autoreset_mode"] != AUTORESET_MODE:
-            raise BadRequest(f"env_spec_reply.autoreset_mode {f['autoreset_mode']!r} is not {AUTORESET_MODE!r}")
-        if f["action_bounds"] != ACTION_BOUNDS:
-            raise BadRequest(f"env_spec_reply.action_bounds {f['action_bounds']!r} is not {ACTION_BOUNDS!r}")
-        return cls(**f)
+        w = decode_as(_SpecWire, data, "env_spec_reply")
+        return cls(w.worker_id, w.env, w.body, w.num_envs, BoxSpec._from(w.observation, "env_spec_reply.observation"),
+                   BoxSpec._from(w.action, "env_spec_reply.action"), w.max_episode_steps, w.task_names,
+                   w.autoreset_mode, w.action_bounds)
 
 
 # ----------------------------------------------------------------------------------- reset
+
+class _ResetWire(Message):
+    client: Name
+    seq: Seq
+    seeds: list_of(Union[int_in(0, MAX_SEED), None], 1, MAX_BATCH)
+    tasks: list_of(Union[Task, None], 1, MAX_BATCH)
+
 
 @dataclass(frozen=True)
 class EnvResetRequest:
@@ -233,16 +206,18 @@ class EnvResetRequest:
     tasks: list[dict[str, float] | None]
 
     def encode(self) -> bytes:
-        return pack({"v": PROTOCOL_VERSION, "client": self.client, "seq": self.seq,
-                     "seeds": list(self.seeds), "tasks": list(self.tasks)})
+        return _ResetWire(self.client, self.seq, list(self.seeds), list(self.tasks)).encode()
 
     @classmethod
     def decode(cls, data: bytes) -> "EnvResetRequest":
-        f = _fields(unpack(data), "env_reset", {
-            "client": _name, "seq": _int(), "seeds": _list(_optional(_int(0, MAX_SEED)), 1, MAX_BATCH),
-            "tasks": _list(_optional(_task), 1, MAX_BATCH)})
-        _count(len(f["seeds"]), f["tasks"], "env_reset.tasks")
-        return cls(f["client"], f["seq"], f["seeds"], f["tasks"])
+        w = decode_as(_ResetWire, data, "env_reset")
+        _count(len(w.seeds), w.tasks, "env_reset.tasks")
+        return cls(w.client, w.seq, w.seeds, w.tasks)
+
+
+class _ResetReplyWire(Message):
+    obs: _Array2
+    infos: list_of(Info, 1, MAX_BATCH)
 
 
 @dataclass(frozen=True)
@@ -251,16 +226,24 @@ class EnvResetReply:
     infos: list[dict[str, Any]]
 
     def encode(self) -> bytes:
-        return pack({"v": PROTOCOL_VERSION, "obs": _array_wire(self.obs, OBS_DTYPE), "infos": self.infos})
+        return _ResetReplyWire(_to_wire(self.obs, OBS_DTYPE, _Array2), self.infos).encode()
 
     @classmethod
     def decode(cls, data: bytes) -> "EnvResetReply":
-        f = _fields(unpack(data), "env_reset_reply", {"obs": _obs_batch, "infos": _list(_info, 1, MAX_BATCH)})
-        _count(len(f["obs"]), f["infos"], "env_reset_reply.infos")
-        return cls(f["obs"], f["infos"])
+        w = decode_as(_ResetReplyWire, data, "env_reset_reply")
+        obs = _from_wire(w.obs, OBS_DTYPE, "env_reset_reply.obs")
+        _count(len(obs), w.infos, "env_reset_reply.infos")
+        return cls(obs, w.infos)
 
 
 # ----------------------------------------------------------------------------------- step
+
+class _StepWire(Message, omit_defaults=True):
+    client: Name
+    seq: Seq
+    actions: _Array2
+    tasks: list_of(Union[Task, None], 1, MAX_BATCH) | None = None
+
 
 @dataclass(frozen=True)
 class EnvStepRequest:
@@ -272,22 +255,26 @@ class EnvStepRequest:
     tasks: list[dict[str, float] | None] | None = None
 
     def encode(self) -> bytes:
-        msg: dict[str, Any] = {"v": PROTOCOL_VERSION, "client": self.client, "seq": self.seq,
-                               "actions": _array_wire(self.actions, ACTION_DTYPE)}
-        if self.tasks is not None:
-            msg["tasks"] = list(self.tasks)
-        return pack(msg)
+        return _StepWire(self.client, self.seq, _to_wire(self.actions, ACTION_DTYPE, _Array2),
+                         None if self.tasks is None else list(self.tasks)).encode()
 
     @classmethod
     def decode(cls, data: bytes) -> "EnvStepRequest":
-        f = _fields(unpack(data), "env_step", {"client": _name, "seq": _int(), "actions": _action_batch},
-                    {"tasks": _list(_optional(_task), 1, MAX_BATCH)})
-        actions = f["actions"]
-        if not np.isfinite(actions).all():
+        w = decode_as(_StepWire, data, "env_step")
+        actions = _from_wire(w.actions, ACTION_DTYPE, "env_step.actions")
+        if not math.isfinite(actions.sum(dtype=np.float64)):  # float64 cannot overflow on float32 values
             raise BadRequest("env_step.actions contains NaN or inf")
-        if f["tasks"] is not None:
-            _count(len(actions), f["tasks"], "env_step.tasks")
-        return cls(f["client"], f["seq"], actions, f["tasks"])
+        if w.tasks is not None:
+            _count(len(actions), w.tasks, "env_step.tasks")
+        return cls(w.client, w.seq, actions, w.tasks)
+
+
+class _StepReplyWire(Message):
+    obs: _Array2
+    rewards: _Array1
+    terminated: Flags
+    truncated: Flags
+    infos: list_of(Info, 1, MAX_BATCH)
 
 
 @dataclass(frozen=True)
@@ -299,20 +286,20 @@ class EnvStepReply:
     infos: list[dict[str, Any]] = field(default_factory=list)
 
     def encode(self) -> bytes:
-        return pack({"v": PROTOCOL_VERSION, "obs": _array_wire(self.obs, OBS_DTYPE),
-                     "rewards": _array_wire(self.rewards, REWARD_DTYPE),
-                     "terminated": [bool(x) for x in self.terminated],
-                     "truncated": [bool(x) for x in self.truncated], "infos": self.infos})
+        return _StepReplyWire(_to_wire(self.obs, OBS_DTYPE, _Array2), _to_wire(self.rewards, REWARD_DTYPE, _Array1),
+                              [bool(x) for x in self.terminated], [bool(x) for x in self.truncated],
+                              self.infos).encode()
 
     @classmethod
     def decode(cls, data: bytes) -> "EnvStepReply":
-        f = _fields(unpack(data), "env_step_reply", {
-            "obs": _obs_batch, "rewards": _reward_batch, "terminated": _list(_bool, 1, MAX_BATCH),
-            "truncated": _list(_bool, 1, MAX_BATCH), "infos": _list(_info, 1, MAX_BATCH)})
-        n = len(f["obs"])
-        for name in ("rewards", "terminated", "truncated", "infos"):
-            _count(n, f[name], f"env_step_reply.{name}")
-        return cls(f["obs"], f["rewards"], f["terminated"], f["truncated"], f["infos"])
+        w = decode_as(_StepReplyWire, data, "env_step_reply")
+        obs = _from_wire(w.obs, OBS_DTYPE, "env_step_reply.obs")
+        rewards = _from_wire(w.rewards, REWARD_DTYPE, "env_step_reply.rewards")
+        n = len(obs)
+        for name, items in (("rewards", rewards), ("terminated", w.terminated), ("truncated", w.truncated),
+                            ("infos", w.infos)):
+            _count(n, items, f"env_step_reply.{name}")
+        return cls(obs, rewards, w.terminated, w.truncated, w.infos)
 
 
 def task_to_wire(task: Mapping[str, Any] | None) -> dict[str, float] | None:
@@ -321,8 +308,8 @@ def task_to_wire(task: Mapping[str, Any] | None) -> dict[str, float] | None:
         return None
     if not isinstance(task, Mapping):
         raise BadRequest(f"a task must be a mapping of parameter names to numbers, got {type(task).__name__}")
-    return _task({str(k): (float(v) if isinstance(v, (np.floating, np.integer)) else v) for k, v in task.items()},
-                 "task")
+    return convert_as({str(k): (float(v) if isinstance(v, (np.floating, np.integer)) else v) for k, v in task.items()},
+                      Task, "task")
 
 
 __all__ = ["AUTORESET_MODE", "ACTION_BOUNDS", "BoxSpec", "EnvSpecRequest", "EnvSpec", "EnvResetRequest",

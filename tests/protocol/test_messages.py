@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import msgpack
+import numpy as np
 import pytest
 
 from protocol.errors import BadRequest, ErrorCode, VersionMismatch, error_for, UnknownTask
@@ -102,3 +103,25 @@ def test_error_codes_map_to_their_exception_classes():
     assert str(exc) == "UNKNOWN_TASK: task 9 was never sampled"
     with pytest.raises(BadRequest, match="not a protocol v1 error code"):
         ErrorReply.decode(raw({"v": 1, "code": "NOPE", "message": "x"}))
+
+
+def test_field_order_on_the_wire_is_free_and_v_may_come_last():
+    payload = raw({"n": 2, "seq": 5, "client": "c", "v": 1})
+    assert SampleRequest.decode(payload) == SampleRequest("c", 5, 2)
+    with pytest.raises(VersionMismatch):
+        SampleRequest.decode(raw({"client": "c", "seq": "x", "n": 1, "v": 2}))  # the version is checked first
+
+
+def test_refusals_name_every_missing_or_unknown_field():
+    with pytest.raises(BadRequest, match=r"missing field\(s\) \['seq', 'n'\]"):
+        SampleRequest.decode(raw({"v": 1, "client": "c"}))
+    with pytest.raises(BadRequest, match=r"report.reports\[0\]: unknown field\(s\) \['a', 'b'\]"):
+        ReportRequest.decode(raw({"v": 1, "client": "c", "seq": 0,
+                                  "reports": [{"task_id": 0, "return": 1.0, "b": 1, "a": 2}]}))
+
+
+def test_numbers_are_read_as_the_declared_type_and_numpy_numbers_encode_as_python_ones():
+    request = ReportRequest.decode(raw({"v": 1, "client": "c", "seq": 0, "reports": [{"task_id": 1, "return": 7}]}))
+    assert type(request.reports[0].episodic_return) is float
+    report = EpisodeReport(np.int64(3), np.float32(0.5), np.bool_(True), np.int32(10))
+    assert ReportRequest("c", 0, [report]).encode() == ReportRequest("c", 0, [EpisodeReport(3, 0.5, True, 10)]).encode()

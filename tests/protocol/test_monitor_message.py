@@ -20,6 +20,8 @@ def test_round_trip_and_compatibility():
     assert MonitorMessage.decode(old) == MonitorMessage("c", 1.0, {}, {}, [])
     newer = pack({"v": 1, "curriculum": "c", "time": 1.0, "stats": {}, "teacher": {}, "samples": [], "later": 3})
     assert MonitorMessage.decode(newer).curriculum == "c"
+    nil = pack({"v": 1, "curriculum": "c", "time": 1.0, "stats": {}, "teacher": {}, "samples": [], "reports": None})
+    assert MonitorMessage.decode(nil).reports == []
     with pytest.raises(BadRequest):
         MonitorMessage.decode(pack({"v": 1, "curriculum": "c", "time": 1.0, "stats": {}, "teacher": {},
                                     "samples": [], "reports": [{"episode": 1, "params": [float("nan")],
