@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 EXTRAS ?= env,torch,test
 
-.PHONY: demo test test-all perf bootstrap clean
+.PHONY: demo test test-all test-docker perf bootstrap clean
 
 $(STAMP): pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -23,6 +23,11 @@ test: $(STAMP)
 
 test-all: $(STAMP)
 	@$(PY) -m pytest -q -m ""
+
+# The compose benchmark on a real Docker engine (installs docker.io, starts a private dockerd, builds
+# the images; skips in one line where no engine can run). Not part of `make test`: it takes minutes.
+test-docker: $(STAMP)
+	@$(PY) docker/smoke.py
 
 perf: $(STAMP)
 	@$(PY) -m perf.teacher_rtt

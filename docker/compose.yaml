@@ -6,6 +6,10 @@
 # replica that died, until every seed is done; `docker compose up` again resumes interrupted seeds
 # from their checkpoints and never reruns a finished one. The daemon listens inside the compose
 # network only; its state and every seed's logs live in the named volume `bench-runs`.
+# The daemon keeps the full image (EXTRAS env,torch,plots): the experiments' goal_gan, setter_solver
+# and spdl teachers run in it. Its healthcheck asks it for its info over the bus; the students start
+# once it is healthy, and the other services carry no healthcheck. `make test-docker` runs this file
+# on a real engine (docker/smoke.py).
 name: teachmyagent
 
 x-image: &image
@@ -25,11 +29,21 @@ services:
               "--namespace", "tma-compose"]
     stop_signal: SIGTERM
     stop_grace_period: 20s
+    healthcheck:
+      test: ["CMD", "tma", "teacher", "info", "--connect", "tcp/127.0.0.1:7447", "--namespace", "tma-compose",
+             "--timeout", "10"]
+      interval: 15s
+      timeout: 30s
+      start_period: 60s
+      retries: 3
 
   student:
     <<: *image
     depends_on:
-      - teacher
+      teacher:
+        condition: service_healthy
+    healthcheck:
+      disable: true
     command: ["tma", "bench", "worker", "--run-dir", "/runs/bench", "--connect", "tcp/teacher:7447",
               "--namespace", "tma-compose", "--profile", "${PROFILE:-quick}", "${EXPERIMENT:-stump_tracks}"]
     stop_signal: SIGTERM        # the worker's student checkpoints, then exits
@@ -39,6 +53,8 @@ services:
   report:
     <<: *image
     profiles: ["report"]
+    healthcheck:
+      disable: true
     command: ["tma", "bench", "report", "/runs/bench", "--out", "/runs/bench/report"]
 
 volumes:

@@ -1,4 +1,4 @@
-"""``tma teacher ...``: serve the daemon, list teachers."""
+"""``tma teacher ...``: serve the daemon, ask a running one for its info, list teachers."""
 
 from __future__ import annotations
 
@@ -6,11 +6,11 @@ import argparse
 import json
 import logging
 import sys
-from typing import Any, Sequence
 
 from protocol.messages import CreateSpec
+from protocol.name_value import parse_name_values
 from protocol.service_process import serve_until_signalled
-from protocol.session import DEFAULT_ENDPOINT, SessionOptions
+from protocol.session import DEFAULT_ENDPOINT, SessionOptions, add_zenoh_config_argument
 
 from .knowledge import KnowledgeLevel
 from .spaces import BUILTIN_SPACES
@@ -32,8 +32,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     serve.add_argument("--listen", action="append", default=None,
                        help=f"zenoh endpoint to listen on (repeatable; default {DEFAULT_ENDPOINT})")
     serve.add_argument("--connect", action="append", default=[], help="zenoh endpoint to connect to (repeatable)")
-    serve.add_argument("--mode", choices=("peer", "client", "router"), default="peer")
+    serve.add_argument("--mode", choices=("peer", "client", "router"), default=None, help="zenoh mode (default peer)")
     serve.add_argument("--namespace", default=None, help="zenoh namespace prefixing every key")
+    add_zenoh_config_argument(serve)
     serve.add_argument("--state-dir", default="tma-state", help="where logs and snapshots live (default ./tma-state)")
     serve.add_argument("--ephemeral", action="store_true", help="keep no state on disk (nothing survives a restart)")
     serve.add_argument("--fsync", choices=("never", "always"), default="never",
@@ -57,12 +58,13 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     serve.add_argument("--log-level", default="INFO")
     serve.set_defaults(func=cmd_serve)
 
-
-def _parse_value(text: str) -> Any:
-    try:
-        return json.loads(text)
-    except json.JSONDecodeError:
-        return text
+    info = tsub.add_parser("info", help="ask the running daemons for their info (exit 1 if none answers)")
+    info.add_argument("--connect", action="append", default=None,
+                      help=f"zenoh endpoint of a daemon or router (repeatable; default {DEFAULT_ENDPOINT})")
+    info.add_argument("--namespace", default=None, help="zenoh namespace of the daemon")
+    add_zenoh_config_argument(info)
+    info.add_argument("--timeout", type=float, default=5.0, help="seconds to wait for an answer (default 5)")
+    info.set_defaults(func=cmd_info)
 
 
 def cmd_list(args: argparse.Namespace) -> int:
@@ -110,13 +112,11 @@ def cmd_serve(args: argparse.Namespace) -> int:
         space = args.space
         if space.strip().startswith("{"):
             space = json.loads(space)
-        hps = {}
-        for item in args.hp:
-            if "=" not in item:
-                print(f"tma teacher serve: --hp expects NAME=VALUE, got {item!r}", file=sys.stderr)
-                return 2
-            key, value = item.split("=", 1)
-            hps[key] = _parse_value(value)
+        try:
+            hps = parse_name_values(args.hp, "--hp")
+        except ValueError as exc:
+            print(f"tma teacher serve: {exc}", file=sys.stderr)
+            return 2
         initial = CreateSpec(teacher=args.teacher, space=space, expert_knowledge=args.ek, hyperparameters=hps,
                              seed=args.seed, scale_reward=args.scale_reward, rugged_seed=args.rugged_seed)
         try:
@@ -125,8 +125,8 @@ def cmd_serve(args: argparse.Namespace) -> int:
             print(f"tma teacher serve: {exc}", file=sys.stderr)
             return 2
     try:
-        options = SessionOptions(listen=args.listen or [DEFAULT_ENDPOINT], connect=args.connect, mode=args.mode,
-                                 namespace=args.namespace)
+        options = SessionOptions(listen=args.listen or (), default_listen=[DEFAULT_ENDPOINT], connect=args.connect,
+                                 mode=args.mode, namespace=args.namespace, config_file=args.zenoh_config)
         daemon = TeacherDaemon(options, None if args.ephemeral else args.state_dir, daemon_id=args.daemon_id,
                                fsync=args.fsync, snapshot_every=args.snapshot_every,
                                monitor_interval_s=args.monitor_interval, fit_workers=args.fit_workers,
@@ -137,3 +137,27 @@ def cmd_serve(args: argparse.Namespace) -> int:
     on_started = (lambda: daemon.ensure_curriculum(args.curriculum, initial)) if initial is not None else None
     return serve_until_signalled(daemon, "tma teacher serve", lambda: f"teacher daemon {daemon.daemon_id} ready",
                                  on_started)
+
+
+def cmd_info(args: argparse.Namespace) -> int:
+    """Print, as a JSON list, the info of every daemon seen on the bus (the image's healthcheck)."""
+    from protocol.client import TeacherClient
+    from protocol.errors import TeacherError
+
+    try:
+        options = SessionOptions(connect=args.connect or (), default_connect=[DEFAULT_ENDPOINT],
+                                 namespace=args.namespace, config_file=args.zenoh_config)
+    except ValueError as exc:
+        print(f"tma teacher info: {exc}", file=sys.stderr)
+        return 2
+    # the curriculum name is never used: an info request is addressed to a daemon
+    client = TeacherClient("info", session_options=options, request_timeout=min(2.0, args.timeout),
+                           retry_deadline=args.timeout)
+    try:
+        with client:
+            infos = [client.daemon_info(daemon_id) for daemon_id in client.wait_until_ready(args.timeout)]
+    except (TeacherError, ValueError) as exc:
+        print(f"tma teacher info: {exc}", file=sys.stderr)
+        return 1
+    print(json.dumps(infos, indent=2, default=str))
+    return 0

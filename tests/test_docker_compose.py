@@ -1,5 +1,6 @@
-"""The compose file: parsed, checked, and its commands run as local processes (no Docker engine here):
-a daemon, two student-worker replicas sharing one run directory, then the report service."""
+"""The compose file: parsed, checked, and its commands run as local processes: a daemon (asked by its
+healthcheck's command), two student-worker replicas sharing one run directory, then the report
+service. The same file on a real Docker engine is ``make test-docker`` (docker/smoke.py)."""
 
 from __future__ import annotations
 
@@ -27,7 +28,8 @@ def localise(command: list[str], port: int, runs: Path, variables: dict[str, str
     def interpolate(arg: str) -> str:
         return re.sub(r"\$\{(\w+):-([^}]*)\}", lambda m: variables.get(m.group(1), m.group(2)), arg)
 
-    swap = {"tcp/0.0.0.0:7447": f"tcp/127.0.0.1:{port}", "tcp/teacher:7447": f"tcp/127.0.0.1:{port}"}
+    swap = {endpoint: f"tcp/127.0.0.1:{port}"
+            for endpoint in ("tcp/0.0.0.0:7447", "tcp/teacher:7447", "tcp/127.0.0.1:7447")}
     out = [swap.get(arg, interpolate(arg).replace("/runs/", f"{runs}/")) for arg in command]
     if out[0] == "tma":
         out = [sys.executable, "-m", "tma", *out[1:]]
@@ -44,8 +46,24 @@ def test_compose_file_declares_a_daemon_student_replicas_and_a_report_from_one_i
     assert services["student"]["command"][:3] == ["tma", "bench", "worker"]
     assert "--state-dir" in services["teacher"]["command"]
     dockerfile = (ROOT / "docker" / "Dockerfile").read_text()
-    for package in ("protocol", "teacher_service", "env_service", "student_service", "benchmark", "tma"):
+    for package in ("protocol", "teacher_service", "env_service", "student_service", "benchmark", "tma",
+                    "dashboard"):
         assert f"COPY {package} ./{package}" in dockerfile
+    assert "USER tma" in dockerfile
+
+
+def test_only_the_daemon_is_health_checked_and_students_wait_for_it():
+    services = COMPOSE["services"]
+    dockerfile = (ROOT / "docker" / "Dockerfile").read_text()
+    healthcheck = next(line for line in dockerfile.splitlines()
+                       if line.lstrip().startswith('CMD ["tma", "teacher", "info"'))
+    assert "tcp/127.0.0.1:7447" in healthcheck  # the daemon of the image's default command
+    test = services["teacher"]["healthcheck"]["test"]
+    assert test[:4] == ["CMD", "tma", "teacher", "info"]
+    assert test[test.index("--namespace") + 1] == services["teacher"]["command"][-1] == "tma-compose"
+    assert services["student"]["depends_on"] == {"teacher": {"condition": "service_healthy"}}
+    assert services["student"]["healthcheck"] == {"disable": True}
+    assert services["report"]["healthcheck"] == {"disable": True}
 
 
 def test_compose_commands_run_as_local_processes(tmp_path):
@@ -61,6 +79,11 @@ def test_compose_commands_run_as_local_processes(tmp_path):
     teacher = subprocess.Popen(teacher_cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, env=env)
     try:
         assert b"ready" in teacher.stdout.readline()
+        # the daemon's healthcheck, as compose runs it in the teacher's container
+        health = subprocess.run(localise(services["teacher"]["healthcheck"]["test"][1:], port, tmp_path, variables),
+                                capture_output=True, text=True, timeout=60, env=env)
+        assert health.returncode == 0, health.stderr[-2000:]
+        assert json.loads(health.stdout)[0]["persistent"] is True
         replicas = [subprocess.Popen(student_cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
                     for _ in range(2)]  # docker compose up --scale student=2
         outputs = [r.communicate(timeout=400) for r in replicas]
