@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 EXTRAS ?= env,torch,test
 
-.PHONY: demo test test-all test-docker perf bootstrap clean
+.PHONY: demo test test-slow test-all test-docker perf bootstrap clean
 
 $(STAMP): pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -21,6 +21,11 @@ demo: $(STAMP)
 test: $(STAMP)
 	@$(PY) -m pytest -q
 
+# The long end-to-end tests (security recipes, faults, launcher and compose runs); CI runs them too.
+test-slow: $(STAMP)
+	@$(PY) -m pytest -q -m slow
+
+# Everything, the 10,000-case fuzz soak included.
 test-all: $(STAMP)
 	@$(PY) -m pytest -q -m ""
 

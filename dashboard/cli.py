@@ -14,7 +14,7 @@ import importlib.util
 import signal
 import sys
 
-from protocol.session import DEFAULT_ENDPOINT
+from protocol.session import DEFAULT_ENDPOINT, SessionOptions, add_zenoh_config_argument, describe
 
 INSTALL_HINT = ("the dashboard needs its extra: pip install 'teachmyagent-bus[dashboard]' "
                 "(or pip install -e '.[dashboard]')")
@@ -29,6 +29,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help=f"zenoh endpoint of a daemon or router (repeatable; default {DEFAULT_ENDPOINT} "
                         "unless only --run-dir is given)")
     p.add_argument("--namespace", default=None, help="zenoh namespace of the daemons")
+    add_zenoh_config_argument(p)
     p.add_argument("--root", default="tma", help="key root of the protocol (default tma)")
     p.add_argument("--run-dir", action="append", default=[], metavar="DIR",
                    help="also show the runs (dirs holding log.jsonl) at or below DIR (repeatable)")
@@ -57,8 +58,16 @@ def cmd_dashboard(args: argparse.Namespace) -> int:
     from .service import Dashboard
 
     connect = args.connect if args.connect is not None else ([] if args.run_dir else [DEFAULT_ENDPOINT])
+    options = None
+    if args.zenoh_config is not None:  # a config file means the bus, with or without --connect
+        try:
+            options = SessionOptions(connect=args.connect or (), default_connect=[DEFAULT_ENDPOINT],
+                                     namespace=args.namespace, config_file=args.zenoh_config)
+        except ValueError as exc:
+            print(f"tma dashboard: {exc}", file=sys.stderr)
+            return 2
     dashboard = Dashboard(connect=connect, namespace=args.namespace, root=args.root, run_dirs=args.run_dir,
-                          host=args.host, port=args.port, history=args.history)
+                          host=args.host, port=args.port, history=args.history, session_options=options)
     for sig in (signal.SIGINT, signal.SIGTERM):
         signal.signal(sig, lambda *_: dashboard.request_stop())
     if args.host not in ("127.0.0.1", "localhost", "::1"):
@@ -72,6 +81,7 @@ def cmd_dashboard(args: argparse.Namespace) -> int:
     try:
         parts = [f"bus {', '.join(connect)}" + (f" namespace {args.namespace}" if args.namespace else "")
                  ] if connect else []
+        parts = [f"bus {describe(options)}"] if options is not None else parts
         parts += [f"{len(args.run_dir)} run dir(s)"] if args.run_dir else []
         print(f"dashboard ready on {dashboard.url} ({'; '.join(parts)})", flush=True)
         while not dashboard.wait(0.5):

@@ -10,6 +10,8 @@ DEFAULT_ENV_LISTEN = "tcp/127.0.0.1:7448"  # the teacher daemon's default is 744
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
+    from protocol.session import add_zenoh_config_argument
+
     env = sub.add_parser("env", help="environments: env workers, videos, bodies")
     esub = env.add_subparsers(dest="env_cmd", required=True)
 
@@ -20,8 +22,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     serve.add_argument("--listen", action="append", default=None,
                        help=f"zenoh endpoint to listen on (repeatable; default {DEFAULT_ENV_LISTEN})")
     serve.add_argument("--connect", action="append", default=[], help="zenoh endpoint to connect to (repeatable)")
-    serve.add_argument("--mode", choices=("peer", "client", "router"), default="peer")
+    serve.add_argument("--mode", choices=("peer", "client", "router"), default=None, help="zenoh mode (default peer)")
     serve.add_argument("--namespace", default=None, help="zenoh namespace prefixing every key")
+    add_zenoh_config_argument(serve)
     serve.add_argument("--worker-id", default=None, help="id under env/<id>/... (default: env-<random>)")
     serve.add_argument("--log-level", default="INFO")
     serve.set_defaults(func=cmd_serve)
@@ -50,8 +53,8 @@ def cmd_serve(args: argparse.Namespace) -> int:
 
     logging.basicConfig(level=args.log_level.upper(), format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     try:
-        options = SessionOptions(listen=args.listen or [DEFAULT_ENV_LISTEN], connect=args.connect, mode=args.mode,
-                                 namespace=args.namespace)
+        options = SessionOptions(listen=args.listen or (), default_listen=[DEFAULT_ENV_LISTEN], connect=args.connect,
+                                 mode=args.mode, namespace=args.namespace, config_file=args.zenoh_config)
         worker = EnvWorker(options, env=args.env, body=args.body, num_envs=args.num_envs, worker_id=args.worker_id)
     except ValueError as exc:
         print(f"tma env serve: {exc}", file=sys.stderr)

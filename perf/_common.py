@@ -37,11 +37,13 @@ def unique_namespace(prefix: str) -> str:
 
 
 def start_daemon(state_dir: Path | None, namespace: str, log_path: Path, fsync: str | None = None,
-                 extra_args: Sequence[str] = ()) -> DaemonProcess:
+                 extra_args: Sequence[str] = (), zenoh_config: str | None = None) -> DaemonProcess:
     """A teacher daemon process on a free loopback port, in ``namespace``, ready to serve."""
     args = list(extra_args)
     if fsync is not None:
         args += ["--fsync", fsync]
+    if zenoh_config is not None:
+        args += ["--zenoh-config", zenoh_config]
     daemon = DaemonProcess(free_tcp_port(), state_dir, namespace=namespace, extra_args=args,
                            log_path=log_path, env=dict(CHILD_THREAD_ENV))
     daemon.start(timeout=60.0)
@@ -60,10 +62,12 @@ def stop_daemon(daemon: DaemonProcess | None) -> None:
         daemon.kill()  # also closes its stdout pipe
 
 
-def start_echo_server(namespace: str, log_path: Path, timeout: float = 30.0) -> tuple[subprocess.Popen, str]:
+def start_echo_server(namespace: str, log_path: Path, timeout: float = 30.0,
+                      zenoh_config: str | None = None) -> tuple[subprocess.Popen, str]:
     endpoint = f"tcp/127.0.0.1:{free_tcp_port()}"
     cmd = [sys.executable, "-m", "perf._echo_server", "--listen", endpoint, "--namespace", namespace,
            "--key", Keys(ECHO_ROOT).teacher_any("sample")]
+    cmd += ["--zenoh-config", zenoh_config] if zenoh_config is not None else []
     with open(log_path, "ab") as log:
         proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=log, env=child_env())
     deadline = time.monotonic() + timeout

@@ -18,7 +18,7 @@ import threading
 
 import zenoh
 
-from protocol.session import SessionOptions, open_session
+from protocol.session import SessionOptions, add_zenoh_config_argument, open_session
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -26,6 +26,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--listen", required=True, help="zenoh endpoint to listen on")
     parser.add_argument("--namespace", default=None)
     parser.add_argument("--key", default="perfecho/v1/teacher/*/sample", help="key expression to serve")
+    add_zenoh_config_argument(parser)
     args = parser.parse_args(argv)
 
     stop = threading.Event()
@@ -44,7 +45,8 @@ def main(argv: list[str] | None = None) -> int:
         payload = query.payload.to_bytes() if query.payload is not None else b""
         query.reply(query.key_expr, payload)
 
-    session = open_session(SessionOptions(listen=[args.listen], namespace=args.namespace))
+    options = SessionOptions(listen=[args.listen], namespace=args.namespace, config_file=args.zenoh_config)
+    session = open_session(options)
     try:
         queryable = session.declare_queryable(args.key, on_query)
         try:

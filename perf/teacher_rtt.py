@@ -41,7 +41,7 @@ from pathlib import Path
 from protocol.client import TeacherClient
 from protocol.keys import Keys
 from protocol.messages import SampleReply, SampleRequest, WireTask
-from protocol.session import SessionOptions, open_session
+from protocol.session import SessionOptions, add_zenoh_config_argument, open_session
 
 from ._common import (ECHO_ROOT, cleanup_workdir, emit, process_cpu_s, raw_call, start_daemon, start_echo_server,
                       stop_daemon, stop_process, summarize_ns, unique_namespace, wait_for_route)
@@ -59,6 +59,7 @@ def main(argv: list[str] | None = None) -> int:
                         help="daemon fsync policy (default: the daemon's default, 'never')")
     parser.add_argument("--ephemeral", action="store_true", help="run the daemon without a state dir")
     parser.add_argument("--keep-dir", action="store_true", help="keep the temporary directory (logs, state)")
+    add_zenoh_config_argument(parser)
     args = parser.parse_args(argv)
     if args.n < args.blocks or args.blocks < 1:
         parser.error("--n must be >= --blocks >= 1")
@@ -68,9 +69,10 @@ def main(argv: list[str] | None = None) -> int:
     daemon = echo = session = client = querier = None
     try:
         daemon = start_daemon(None if args.ephemeral else workdir / "state", namespace, workdir / "daemon.log",
-                              fsync=args.fsync)
-        echo, echo_endpoint = start_echo_server(namespace, workdir / "echo.log")
-        session = open_session(SessionOptions(connect=[daemon.endpoint, echo_endpoint], namespace=namespace))
+                              fsync=args.fsync, zenoh_config=args.zenoh_config)
+        echo, echo_endpoint = start_echo_server(namespace, workdir / "echo.log", zenoh_config=args.zenoh_config)
+        session = open_session(SessionOptions(connect=[daemon.endpoint, echo_endpoint], namespace=namespace,
+                                              config_file=args.zenoh_config))
         client = TeacherClient("rtt", session=session, report_batch_size=1)
         client.open()
         client.wait_until_ready(20)

@@ -45,7 +45,7 @@ from typing import Any
 from protocol.client import TeacherClient
 from protocol.keys import Keys
 from protocol.messages import MAX_BATCH, SampleReply, SampleRequest, WireTask
-from protocol.session import SessionOptions, open_session
+from protocol.session import SessionOptions, add_zenoh_config_argument, open_session
 
 from ._common import (ECHO_ROOT, child_env, cleanup_workdir, emit, process_cpu_s, raw_call, sleep_until_wall,
                       start_daemon, start_echo_server, stop_daemon, stop_process, unique_namespace, wait_for_route)
@@ -98,7 +98,8 @@ def worker_main(config: dict[str, Any]) -> int:
     """A client process: commands on stdin ("run <mode> <start> <warmup> <duration>", "exit"),
     one JSON line per command on stdout."""
     endpoints = [config["endpoint"]] + ([config["echo_endpoint"]] if config.get("echo_endpoint") else [])
-    session = open_session(SessionOptions(connect=endpoints, namespace=config["namespace"]))
+    session = open_session(SessionOptions(connect=endpoints, namespace=config["namespace"],
+                                          config_file=config.get("zenoh_config")))
     clients: dict[str, TeacherClient] = {}
     querier = None
     try:
@@ -214,6 +215,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
                              "'episode') against perf._echo_server: the transport's ceiling on this machine")
     parser.add_argument("--keep-dir", action="store_true", help="keep the temporary directory (logs, state)")
     parser.add_argument("--worker", default=None, help=argparse.SUPPRESS)
+    add_zenoh_config_argument(parser)
     args = parser.parse_args(argv)
     if args.worker is None:
         if args.clients < 1 or not 1 <= args.batch <= MAX_BATCH or args.duration <= 0 or args.warmup < 0:
@@ -226,7 +228,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
 
 def measure(endpoint: str, namespace: str, daemon_pid: int, clients: int, batch: int, duration: float,
             warmup: float, shared: bool, teacher: str, space: str, modes: list[str], workdir: Path,
-            echo_endpoint: str | None = None, echo_pid: int | None = None, log=print) -> dict[str, Any]:
+            echo_endpoint: str | None = None, echo_pid: int | None = None, log=print,
+            zenoh_config: str | None = None) -> dict[str, Any]:
     """Start the client processes, run every mode, verify counts with the daemon; returns the numbers."""
     workers: list[Worker] = []
     curricula = ["tp-shared"] if shared else [f"tp-{i}" for i in range(clients)]
@@ -234,7 +237,7 @@ def measure(endpoint: str, namespace: str, daemon_pid: int, clients: int, batch:
         for i in range(clients):
             config = {"endpoint": endpoint, "namespace": namespace, "curriculum": curricula[0 if shared else i],
                       "batch": batch, "teacher": teacher, "space": space, "seed": i if not shared else 0,
-                      "echo_endpoint": echo_endpoint}
+                      "echo_endpoint": echo_endpoint, "zenoh_config": zenoh_config}
             workers.append(Worker(i, config, workdir / f"client-{i}.log"))
         t0 = time.monotonic()
         for w in workers:
@@ -273,7 +276,7 @@ def measure(endpoint: str, namespace: str, daemon_pid: int, clients: int, batch:
 
         # Verify with the daemon: every acknowledged episode counted once, nothing left pending.
         matches = []
-        session = open_session(SessionOptions(connect=[endpoint], namespace=namespace))
+        session = open_session(SessionOptions(connect=[endpoint], namespace=namespace, config_file=zenoh_config))
         try:
             for name in curricula:
                 with TeacherClient(name, session=session) as probe:
@@ -303,14 +306,16 @@ def main(argv: list[str] | None = None) -> int:
     echo_endpoint = None
     modes = list(args.modes)
     try:
-        daemon = start_daemon(workdir / "state", namespace, workdir / "daemon.log", fsync=args.fsync)
+        daemon = start_daemon(workdir / "state", namespace, workdir / "daemon.log", fsync=args.fsync,
+                              zenoh_config=args.zenoh_config)
         print(f"teacher daemon {daemon.endpoint} (fsync {args.fsync or 'never'}), namespace {namespace}")
         if args.raw_baseline:
-            echo, echo_endpoint = start_echo_server(namespace, workdir / "echo.log")
+            echo, echo_endpoint = start_echo_server(namespace, workdir / "echo.log", zenoh_config=args.zenoh_config)
             modes.insert(0, RAW_MODE)
         out = measure(daemon.endpoint, namespace, daemon.process.pid, args.clients, args.batch, args.duration,
                       args.warmup, args.shared_curriculum, args.teacher, args.space, modes, workdir,
-                      echo_endpoint=echo_endpoint, echo_pid=echo.pid if echo is not None else None)
+                      echo_endpoint=echo_endpoint, echo_pid=echo.pid if echo is not None else None,
+                      zenoh_config=args.zenoh_config)
     finally:
         stop_process(echo)
         stop_daemon(daemon)

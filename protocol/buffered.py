@@ -14,7 +14,7 @@ from typing import Sequence
 
 import numpy as np
 
-from .errors import TeacherError, TeacherUnavailable, UnknownTask
+from .errors import InternalError, TeacherError, TeacherUnavailable, UnknownTask
 from .keys import check_name
 from .messages import MAX_BATCH, EpisodeReport
 from .task import Task
@@ -131,7 +131,9 @@ class BufferedTeacher:
         until it comes).
 
         A batch the teacher rejects (e.g. UNKNOWN_TASK) is dropped from the buffer and attached to
-        the raised exception as ``exc.reports``; an unavailable daemon keeps it buffered.
+        the raised exception as ``exc.reports``.  An unavailable daemon, or an INTERNAL error (the
+        daemon could not log the batch, e.g. a full disk: nothing was applied), keeps it buffered,
+        under the same sequence number, for the next flush.
         """
         self._flush_reports()
         while self._releases:
@@ -150,7 +152,7 @@ class BufferedTeacher:
             try:
                 self._send_report(self._report_seq, batch)
             except TeacherError as exc:
-                if isinstance(exc, TeacherUnavailable):
+                if isinstance(exc, (TeacherUnavailable, InternalError)):
                     raise
                 del self._buffer[:len(batch)]
                 self._report_seq += 1

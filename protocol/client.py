@@ -14,9 +14,18 @@ A student that trains with a teacher needing its value estimates (SPDL) declares
 Delivery guarantees: every request carries (client id, sequence number).  A request that gets no
 answer (daemon restarting, network hiccup) is re-sent with the same sequence number until it is
 acknowledged or ``retry_deadline`` passes; the daemon treats a re-sent request idempotently, so a
-report is counted exactly once and a re-sent sample returns the same tasks.  Reports are buffered
+report is counted exactly once and a re-sent sample returns the same tasks.  One silence ends
+sooner: while a daemon's liveliness token is visible, a request that keeps coming back at once with
+no reply at all for ``unanswered_timeout`` seconds raises ``TeacherUnavailable`` naming the likely
+causes (an ACL that refuses the query, a curriculum served under another namespace or root or by
+no daemon here, a daemon older than the key); a request that times out (a busy daemon) and one
+sent while no daemon is visible are retried until the deadline as before.  Reports are buffered
 up to ``report_batch_size`` and sent as one batch (``flush()`` sends what is buffered; closing the
 client flushes).  Error replies raise the matching :mod:`protocol.errors` exception.
+
+Keys: ``create``, ``delete`` and ``snapshot`` go to the curriculum's ``admin`` key, everything else
+to keys of the ``learner`` role (:meth:`protocol.keys.Keys.role`), so an ACL can let a learner train
+without letting it delete.
 
 A task whose episode will never be reported (cut by an early reset or the end of training) should
 be released, ``teacher.release_task(task)``, so that it does not stay pending at the daemon; releases
@@ -35,6 +44,7 @@ from typing import Any, Callable, Iterable, Mapping, Sequence
 import numpy as np
 import zenoh
 
+from .alive import DaemonWatch
 from .buffered import BufferedTeacher
 from .errors import ErrorCode, InternalError, TeacherError, TeacherUnavailable, error_for
 from .keys import Keys, check_name
@@ -42,7 +52,7 @@ from .messages import (ControlRequest, CreateSpec, EpisodeReport, ErrorReply, Re
                        ReleaseRequest, ReportReply, ReportRequest, SampleReply, SampleRequest, StepBatch, StepRecord,
                        ValueReply, ValueRequest, decode_reply, encode_info_request, unpack)
 from .retry import attempts
-from .session import DEFAULT_ENDPOINT, SessionOptions, open_session
+from .session import DEFAULT_ENDPOINT, SessionOptions, describe, open_session
 
 log = logging.getLogger("tma.client")
 
@@ -62,6 +72,7 @@ class TeacherClient(BufferedTeacher):
         client_id: str | None = None,
         request_timeout: float = 2.0,
         retry_deadline: float = 60.0,
+        unanswered_timeout: float = 3.0,
         report_batch_size: int = 1,
         prefetch: int = 0,
     ):
@@ -74,6 +85,8 @@ class TeacherClient(BufferedTeacher):
         self.keys = Keys(root)
         self.request_timeout = request_timeout
         self.retry_deadline = retry_deadline
+        self.unanswered_timeout = unanswered_timeout
+        self._watch: DaemonWatch | None = None
         self._queriers: dict[str, Any] = {}
         self._step_seq = 0
         self._names: tuple[str, ...] | None = None
@@ -103,6 +116,9 @@ class TeacherClient(BufferedTeacher):
                     except Exception:
                         pass
             self._subscribers, self._queriers, self._step_publisher = [], {}, None
+            if self._watch is not None:
+                self._watch.close()
+                self._watch = None
             if self._session is not None and self._external_session is None:
                 self._session.close()
             self._session = None
@@ -125,7 +141,7 @@ class TeacherClient(BufferedTeacher):
                 return sorted(ids)
             if time.monotonic() >= deadline:
                 raise TeacherUnavailable(f"no teacher daemon became ready within {timeout:.1f} s "
-                                         f"(connect={list(self._options.connect)}, namespace={self._options.namespace})")
+                                         f"({describe(self._options)})")
             time.sleep(0.05)
 
     # ------------------------------------------------------------------------------ control
@@ -247,25 +263,51 @@ class TeacherClient(BufferedTeacher):
         self._names = tuple(d["name"] for d in reply["space"]["dims"])
 
     def _control(self, request: ControlRequest, required: Sequence[str]) -> dict[str, Any]:
-        data = self._request(self.keys.teacher(self.curriculum, "control"), request.encode())
+        data = self._request(self.keys.teacher(self.curriculum, request.key_op), request.encode())
         return decode_reply(data, request.op, required)
 
     def _request(self, key: str, payload: bytes) -> bytes:
-        """One request/reply, re-sent until answered or the retry deadline passes."""
+        """One request/reply, re-sent until answered or the retry deadline passes (or, see the module
+        doc, until it has gone unanswered for ``unanswered_timeout`` while a daemon is alive)."""
         querier = self._queriers.get(key)
         if querier is None:
             querier = self._queriers[key] = self._require_session().declare_querier(key, timeout=self.request_timeout)
+        if self._watch is None:
+            self._watch = DaemonWatch(self._require_session(), self.keys)
         last_problem = "no daemon answered"
+        silent_since: float | None = None  # start of the current run of at-once empty answers
         for _ in attempts(self.retry_deadline, delay=0.02, max_delay=0.5):
-            for reply in querier.get(payload=payload):
-                if reply.ok is not None:
-                    return reply.ok.payload.to_bytes()
-                error = _decode_error(reply.err.payload.to_bytes())
-                if error is not None:
-                    raise error
-                last_problem = f"transport error: {reply.err.payload.to_bytes()[:200]!r}"
-                break
-        raise TeacherUnavailable(f"{key}: {last_problem} within {self.retry_deadline:.1f} s")
+            sent = time.monotonic()
+            reply = next(iter(querier.get(payload=payload)), None)
+            if reply is None:
+                # Back at once with nothing: no queryable took the query (zenoh drops a query an ACL
+                # refuses the same way).  Back after the timeout: a queryable exists but is busy.
+                now, alive = time.monotonic(), self._watch.alive()
+                if not alive or now - sent >= self.request_timeout / 2:
+                    silent_since = None
+                    continue
+                silent_since = sent if silent_since is None else silent_since
+                if now - silent_since >= self.unanswered_timeout:
+                    raise TeacherUnavailable(_unanswered(key, now - silent_since, alive))
+                continue
+            if reply.ok is not None:
+                return reply.ok.payload.to_bytes()
+            error = _decode_error(reply.err.payload.to_bytes())
+            if error is not None:
+                raise error
+            silent_since = None
+            last_problem = f"transport error: {reply.err.payload.to_bytes()[:200]!r}"
+        if silent_since is not None and self._watch.alive():
+            raise TeacherUnavailable(_unanswered(key, time.monotonic() - silent_since, self._watch.alive()))
+        raise TeacherUnavailable(f"{key}: {last_problem} within {self.retry_deadline:.1f} s ({describe(self._options)})")
+
+
+def _unanswered(key: str, seconds: float, alive: Sequence[str]) -> str:
+    return (f"{key}: no reply at all for {seconds:.1f} s although teacher daemon(s) {', '.join(alive)} "
+            "are alive. Likely causes: access denied by an ACL (zenoh drops a refused query without a "
+            "reply), the wrong namespace or root (the curriculum's daemon is elsewhere), or no daemon "
+            "serving that key (the curriculum or daemon id lives on another daemon, or the daemon "
+            "predates this key)")
 
 
 def _decode_error(data: bytes) -> TeacherError | None:

@@ -1,12 +1,13 @@
 """Conformance kit: checks any teacher daemon over the wire against protocol v1.
 
-    python -m protocol.conformance --connect tcp/127.0.0.1:7447 [--namespace NS]
+    python -m protocol.conformance --connect tcp/127.0.0.1:7447 [--namespace NS] [--zenoh-config FILE]
 
 It creates its own uniquely named curricula (and deletes them at the end), then checks round
 trips, task-id accounting, idempotent re-sends, atomic batches, isolation between curricula, the
-release of abandoned tasks, every
-error code a client can provoke, version mismatches, and that after every bad message the daemon
-still answers and no curriculum changed.  One line per check, then ``N passed, N failed``; the exit
+release of abandoned tasks, every error code a client can provoke, version mismatches, the key
+layout (administrative ops only on ``admin``, read ops only on ``control``, wildcard queries
+refused by every queryable they reach), and that after every bad message the daemon still answers
+and no curriculum changed.  One line per check, then ``N passed, N failed``; the exit
 code is non-zero if any check failed.  Only this package's own message types are used, plus raw
 bytes for the malformed cases, so the kit is a second, independent reader of the contract.
 """
@@ -28,7 +29,7 @@ from .errors import ErrorCode
 from .keys import PROTOCOL_VERSION, Keys
 from .messages import (ControlRequest, CreateSpec, EpisodeReport, ErrorReply, ReleaseReply, ReleaseRequest,
                        ReportReply, ReportRequest, SampleReply, SampleRequest, encode_info_request, unpack)
-from .session import DEFAULT_ENDPOINT, SessionOptions, open_session
+from .session import DEFAULT_ENDPOINT, SessionOptions, add_zenoh_config_argument, describe, open_session
 
 SPACE = {"name": "conformance", "dims": [{"name": "a", "low": -1.0, "high": 1.0},
                                           {"name": "b", "low": 0.0, "high": 10.0}]}
@@ -83,8 +84,14 @@ class Wire:
         expect(bool(error.message.strip()), f"{op}: error {code.value} carries no message")
         return error
 
+    def all_replies(self, key: str, payload: bytes) -> list[tuple[dict[str, Any] | None, ErrorReply | None]]:
+        """Every reply to one query (a wildcard key may reach several queryables)."""
+        return [(unpack(r.ok.payload.to_bytes()), None) if r.ok is not None
+                else (None, ErrorReply.decode(r.err.payload.to_bytes()))
+                for r in self.session.get(key, payload=payload, timeout=self.timeout)]
+
     def digest(self, curriculum: str) -> str:
-        return self.ok(curriculum, "control", ControlRequest("snapshot").encode())["digest"]
+        return self.ok(curriculum, "admin", ControlRequest("snapshot").encode())["digest"]
 
     def stats(self, curriculum: str) -> dict[str, Any]:
         return self.ok(curriculum, "control", ControlRequest("stats").encode())["stats"]
@@ -111,7 +118,7 @@ class Conformance:
     def create(self, name: str, teacher: str = "random", seed: int = 7, **kw: Any) -> dict[str, Any]:
         spec = CreateSpec(teacher=teacher, space=kw.pop("space", SPACE), expert_knowledge=kw.pop("ek", "low"),
                           hyperparameters=kw.pop("hyperparameters", {}), seed=seed)
-        return self.wire.ok(name, "control", ControlRequest("create", spec, kw.pop("exist_ok", False)).encode())
+        return self.wire.ok(name, "admin", ControlRequest("create", spec, kw.pop("exist_ok", False)).encode())
 
     def sample(self, name: str, n: int, seq: int | None = None) -> list[Any]:
         if seq is None:
@@ -162,6 +169,7 @@ class Conformance:
         self.check("curricula_are_isolated", self.isolation)
         self.check("release_frees_a_pending_task", self.release)
         self.error_checks()
+        self.key_layout_checks()
         self.check("monitor_stream", self.monitor)
         self.check("delete_leaves_others_untouched", self.delete)
         return self.results
@@ -305,21 +313,21 @@ class Conformance:
              ErrorCode.UNKNOWN_CURRICULUM),
             ("unknown_curriculum_control", f"{m}-absent", "control", ControlRequest("describe").encode(),
              ErrorCode.UNKNOWN_CURRICULUM),
-            ("curriculum_exists", m, "control",
+            ("curriculum_exists", m, "admin",
              ControlRequest("create", CreateSpec("random", SPACE, "low", {}, seed=999)).encode(),
              ErrorCode.CURRICULUM_EXISTS),
-            ("unknown_teacher", f"{m}-x", "control",
+            ("unknown_teacher", f"{m}-x", "admin",
              ControlRequest("create", CreateSpec("no_such_teacher", SPACE)).encode(), ErrorCode.UNKNOWN_TEACHER),
-            ("invalid_config_hyperparameter", f"{m}-x", "control",
+            ("invalid_config_hyperparameter", f"{m}-x", "admin",
              ControlRequest("create", CreateSpec("adr", SPACE, "low", {"p_b": 7.0})).encode(),
              ErrorCode.INVALID_CONFIG),
-            ("invalid_config_unknown_hyperparameter", f"{m}-x", "control",
+            ("invalid_config_unknown_hyperparameter", f"{m}-x", "admin",
              ControlRequest("create", CreateSpec("random", SPACE, "low", {"bogus": 1})).encode(),
              ErrorCode.INVALID_CONFIG),
-            ("invalid_config_space", f"{m}-x", "control",
+            ("invalid_config_space", f"{m}-x", "admin",
              ControlRequest("create", CreateSpec("random", {"dims": [{"name": "a", "low": 1.0, "high": 0.0}]})).encode(),
              ErrorCode.INVALID_CONFIG),
-            ("invalid_config_expert_knowledge", f"{m}-x", "control",
+            ("invalid_config_expert_knowledge", f"{m}-x", "admin",
              ControlRequest("create", CreateSpec("adr", SPACE, "none")).encode(), ErrorCode.INVALID_CONFIG),
             ("unknown_task", m, "report", ReportRequest(c, 10**6, [EpisodeReport(10**12, 0.0)]).encode(),
              ErrorCode.UNKNOWN_TASK),
@@ -335,6 +343,42 @@ class Conformance:
         reachable = {code for code in ErrorCode if code is not ErrorCode.INTERNAL}
         expect(covered >= reachable, f"codes never provoked: {sorted(c.value for c in reachable - covered)}")
         return f"{len(reachable)} client-reachable codes provoked (INTERNAL is a daemon fault)"
+
+    def key_layout_checks(self) -> None:
+        """Each control op on the other key is refused; wildcard queries are refused everywhere."""
+        m = self.main
+        wrong_key = [("create", "control", ControlRequest("create", CreateSpec("random", SPACE, seed=7)), "admin"),
+                     ("delete", "control", ControlRequest("delete"), "admin"),
+                     ("snapshot", "control", ControlRequest("snapshot"), "admin"),
+                     ("describe", "admin", ControlRequest("describe"), "control"),
+                     ("stats", "admin", ControlRequest("stats"), "control")]
+        for op, key_op, request, right in wrong_key:
+            def run(key_op: str = key_op, request: ControlRequest = request, right: str = right) -> str:
+                before = (self.wire.digest(m), self.wire.digest(self.other))
+                error = self.wire.error(m, key_op, request.encode(), ErrorCode.BAD_REQUEST)
+                expect(self.wire.keys.teacher(m, right) in error.message,
+                       f"the refusal does not name the right key {self.wire.keys.teacher(m, right)}: {error.message}")
+                expect((self.wire.digest(m), self.wire.digest(self.other)) == before,
+                       "a refused request changed a curriculum's state")
+                return f"BAD_REQUEST ({error.message[:70]})"
+            self.check(f"{op}_on_{key_op}_key_is_refused", run)
+        base = f"{self.wire.keys.base}/teacher"
+        for label, key in [("star", f"{base}/{m}/*"), ("double_star", f"{base}/{m}/**"),
+                           ("dollar_star", f"{base}/{m}$*/admin")]:
+            self.check(f"wildcard_query_is_refused_{label}", lambda key=key: self.wildcard(key))
+
+    def wildcard(self, key: str) -> str:
+        """A delete on a wildcard key: every queryable it reaches refuses it, and nothing changes."""
+        before = (self.wire.digest(self.main), self.wire.digest(self.other))
+        replies = self.wire.all_replies(key, ControlRequest("delete").encode())
+        expect(bool(replies), f"no reply at all to a query on {key}")
+        accepted = [body for body, error in replies if error is None]
+        expect(not accepted, f"a wildcard query on {key} was accepted: {accepted[:1]}")
+        codes = {error.code for _, error in replies if error is not None}
+        expect(codes == {ErrorCode.BAD_REQUEST}, f"wildcard refusals carry codes {sorted(c.value for c in codes)}")
+        expect((self.wire.digest(self.main), self.wire.digest(self.other)) == before,
+               "a wildcard query changed a curriculum's state")
+        return f"refused by each of the {len(replies)} queryable(s) it reached"
 
     def monitor(self) -> str:
         if self.monitor_timeout <= 0:
@@ -356,36 +400,42 @@ class Conformance:
 
     def delete(self) -> str:
         before = self.wire.digest(self.other)
-        self.wire.ok(self.main, "control", ControlRequest("delete").encode())
+        self.wire.ok(self.main, "admin", ControlRequest("delete").encode())
         self.wire.error(self.main, "sample", SampleRequest(self.client, 10**6, 1).encode(), ErrorCode.UNKNOWN_CURRICULUM)
         expect(self.wire.digest(self.other) == before, "deleting a curriculum changed another")
-        self.wire.ok(self.other, "control", ControlRequest("delete").encode())
+        self.wire.ok(self.other, "admin", ControlRequest("delete").encode())
         return "deleted; the other curriculum kept its state"
 
 
-def run_conformance(connect: str = DEFAULT_ENDPOINT, namespace: str | None = None, root: str = "tma",
-                    timeout: float = 5.0, monitor_timeout: float = 15.0, ready_timeout: float = 10.0) -> list[CheckResult]:
-    with open_session(SessionOptions(connect=[connect], namespace=namespace)) as session:
+def run_conformance(connect: str | None = DEFAULT_ENDPOINT, namespace: str | None = None, root: str = "tma",
+                    timeout: float = 5.0, monitor_timeout: float = 15.0, ready_timeout: float = 10.0,
+                    zenoh_config: str | None = None) -> list[CheckResult]:
+    options = SessionOptions(connect=[connect] if connect else (), default_connect=[DEFAULT_ENDPOINT],
+                             namespace=namespace, config_file=zenoh_config)
+    with open_session(options) as session:
         keys = Keys(root)
         deadline = time.monotonic() + ready_timeout
         while not any(r.ok is not None for r in session.liveliness().get(keys.alive_teacher_any(), timeout=1.0)):
             if time.monotonic() > deadline:
-                return [CheckResult("daemon_reachable", False, f"no teacher daemon at {connect} within {ready_timeout} s")]
+                return [CheckResult("daemon_reachable", False,
+                                    f"no teacher daemon within {ready_timeout} s ({describe(options)})")]
             time.sleep(0.1)
         return Conformance(Wire(session, keys, timeout), monitor_timeout).run()
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m protocol.conformance", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--connect", default=DEFAULT_ENDPOINT)
+    parser.add_argument("--connect", default=None, help=f"the daemon's endpoint (default {DEFAULT_ENDPOINT})")
     parser.add_argument("--namespace", default=None)
+    add_zenoh_config_argument(parser)
     parser.add_argument("--root", default="tma")
     parser.add_argument("--timeout", type=float, default=5.0, help="seconds to wait for each reply")
     parser.add_argument("--monitor-timeout", type=float, default=15.0,
                         help="seconds to wait for a monitor message (0 skips the check)")
     args = parser.parse_args(argv)
     try:
-        results = run_conformance(args.connect, args.namespace, args.root, args.timeout, args.monitor_timeout)
+        results = run_conformance(args.connect, args.namespace, args.root, args.timeout, args.monitor_timeout,
+                                  zenoh_config=args.zenoh_config)
     except ValueError as exc:
         print(f"conformance: {exc}", file=sys.stderr)
         return 2

@@ -1,9 +1,10 @@
-"""Every zenoh key expression of protocol v1, built in one place.
+"""Every zenoh key expression of protocol v1, built in one place, and the two ACL roles over them.
 
 Layout (``<root>`` defaults to ``tma``; zenoh's own ``namespace`` option may prefix it further)::
 
     <root>/v1/daemon/<daemon_id>/info          queryable: daemon identity, curricula, teachers
-    <root>/v1/teacher/<curriculum>/control     queryable: create / describe / stats / delete / snapshot
+    <root>/v1/teacher/<curriculum>/control     queryable: describe / stats (read only)
+    <root>/v1/teacher/<curriculum>/admin       queryable: create / delete / snapshot
     <root>/v1/teacher/<curriculum>/sample      queryable: a batch of tasks
     <root>/v1/teacher/<curriculum>/report      queryable: a batch of episode reports, acknowledged
     <root>/v1/teacher/<curriculum>/release     queryable: tasks a client will never report (abandoned episodes)
@@ -13,6 +14,13 @@ Layout (``<root>`` defaults to ``tma``; zenoh's own ``namespace`` option may pre
     <root>/v1/alive/teacher/<daemon_id>        liveliness token of a daemon
     <root>/v1/alive/env/<worker_id>            liveliness token of an env worker
     <root>/v1/env/<env_id>/{spec,reset,step}   env workers
+
+An ACL sees keys, never payloads, so every op a role may not perform has a key of its own.
+:meth:`Keys.role` gives each role's allow-list of key expressions: ``learner`` (train against a
+curriculum: sample, report, release, step, the read-only control key, monitor, daemon info, its
+value endpoint, daemon liveliness) and ``admin`` (the admin key).  A process that creates its own
+curriculum and then trains needs both.  The ``*_any`` builders are patterns for declarations and
+ACL rules: a daemon refuses a query whose key holds a wildcard.
 """
 
 from __future__ import annotations
@@ -24,8 +32,10 @@ PROTOCOL_VERSION = 1
 DEFAULT_ROOT = "tma"
 NAME_RE = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.\-]{0,63}$")
 
-TEACHER_OPS = ("control", "sample", "report", "release", "step", "monitor")
+TEACHER_OPS = ("control", "admin", "sample", "report", "release", "step", "monitor")
 STUDENT_OPS = ("value",)
+LEARNER_TEACHER_OPS = ("sample", "report", "release", "step", "control", "monitor")
+ROLES = ("learner", "admin")
 
 
 def check_name(name: str, what: str = "name") -> str:
@@ -91,6 +101,18 @@ class Keys:
 
     def alive_env_any(self) -> str:
         return f"{self.base}/alive/env/*"
+
+    def role(self, role: str, curriculum: str = "*", client: str = "*") -> tuple[str, ...]:
+        """The key expressions ``role`` needs, for one curriculum (and client id) or all (``*``)."""
+        cur = "*" if curriculum == "*" else check_name(curriculum, "curriculum name")
+        teacher = f"{self.base}/teacher/{cur}"
+        if role == "admin":
+            return (f"{teacher}/admin",)
+        if role != "learner":
+            raise ValueError(f"unknown role {role!r}: use one of {ROLES}")
+        student = "*" if client == "*" else check_name(client, "client id")
+        return (*(f"{teacher}/{op}" for op in LEARNER_TEACHER_OPS), self.daemon_info_any(),
+                f"{self.base}/student/{student}/value", self.alive_teacher_any())
 
     def env(self, env_id: str, op: str) -> str:
         if op not in ("spec", "reset", "step"):

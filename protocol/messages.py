@@ -30,6 +30,9 @@ MAX_MESSAGE_CHARS = 4096
 MAX_OBS = 1024  # values in one observation of a step record or value request
 MONITOR_REPORTS = 256  # episode reports one monitor message carries at most
 CONTROL_OPS = ("create", "describe", "stats", "delete", "snapshot")
+# Which teacher key each control op is sent on: an ACL tells the keys apart, never the payloads.
+ADMIN_OPS = ("create", "delete", "snapshot")   # <root>/v1/teacher/<cur>/admin
+READ_OPS = ("describe", "stats")               # <root>/v1/teacher/<cur>/control
 
 
 # ----------------------------------------------------------------------------------- field types
@@ -115,9 +118,16 @@ class _ControlCreate(Message):
 
 
 class ControlRequest(Message):
+    """A control op: one message format on two keys, ``key_op`` says which (:data:`ADMIN_OPS` go to
+    ``admin``, :data:`READ_OPS` to ``control``); a receiver refuses an op that came on the other key."""
+
     op: str
     create: CreateSpec | None = None
     exist_ok: bool = False
+
+    @property
+    def key_op(self) -> str:
+        return "admin" if self.op in ADMIN_OPS else "control"
 
     def encode(self) -> bytes:
         msg: dict[str, Any] = {"v": PROTOCOL_VERSION, "op": self.op}

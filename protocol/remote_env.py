@@ -17,6 +17,13 @@ worker that is killed makes a pending request return at once; the token's deleti
 :class:`EnvUnavailable` once ``retry_deadline`` passes.  Requests that get no answer are re-sent
 with the same sequence number, which the worker answers from its cache, so nothing steps twice.
 
+Routed links: a worker this session reaches only through a router (it is not one of the session's
+direct peers when the client starts) also disappears when that router restarts, though it keeps
+its envs.  Its token going away then means "unreachable": requests are re-sent until it is back
+(``reconnect_timeout`` seconds at most, then :class:`EnvWorkerDied`), and the first reply after
+that must come from the same zenoh session (``Reply.replier_id``) as before; a worker restarted
+under the same id (another session, its envs reset) is :class:`EnvWorkerDied`.
+
 This module imports no service: spaces are gymnasium ``Box`` objects when gymnasium is importable
 (and the classes are then gymnasium ``VectorEnv`` / ``Env`` subclasses), else plain
 :class:`protocol.env_messages.BoxSpec` shapes.
@@ -25,6 +32,7 @@ This module imports no service: spaces are gymnasium ``Box`` objects when gymnas
 from __future__ import annotations
 
 import math
+import time
 import uuid
 from typing import Any, Mapping, Sequence
 
@@ -37,7 +45,7 @@ from .errors import TeacherError, error_for
 from .keys import Keys, check_name
 from .messages import ErrorReply
 from .retry import attempts
-from .session import SessionOptions, open_session
+from .session import SessionOptions, describe, open_session
 
 try:
     import gymnasium as _gym
@@ -115,13 +123,19 @@ class RemoteVectorEnv(_VectorBase):
     def __init__(self, worker_id: str, *, connect: str | Sequence[str] = DEFAULT_ENV_ENDPOINT,
                  namespace: str | None = None, root: str = "tma", session: zenoh.Session | None = None,
                  session_options: SessionOptions | None = None, client_id: str | None = None,
-                 request_timeout: float = 10.0, retry_deadline: float = 30.0, ready_timeout: float = 10.0):
+                 request_timeout: float = 10.0, retry_deadline: float = 30.0, ready_timeout: float = 10.0,
+                 reconnect_timeout: float = 10.0):
         self.worker_id = check_name(worker_id, "worker id")
         self.client_id = check_name(client_id or f"learner-{uuid.uuid4().hex[:12]}", "client id")
         connect = [connect] if isinstance(connect, str) else list(connect)
         self._options = session_options or SessionOptions(connect=connect, namespace=namespace)
         self.keys = Keys(root)
         self.request_timeout, self.retry_deadline = request_timeout, retry_deadline
+        self.reconnect_timeout = reconnect_timeout
+        self._worker_zid: str | None = None  # the worker's zenoh session, from its first reply
+        self._routed = False                 # reached only through a router: may come back (module doc)
+        self._lost_at: float | None = None   # when its token went away, until a reply from it is checked
+        self._dead: str | None = None
         self._external_session = session
         self._session: zenoh.Session | None = None
         self._queriers: dict[str, Any] = {}
@@ -135,6 +149,9 @@ class RemoteVectorEnv(_VectorBase):
                 self.keys.alive_env(self.worker_id), zenoh.handlers.RingChannel(16), history=True)
             self._wait_until_ready(ready_timeout)
             self.spec_reply = EnvSpec.decode(self._request("spec", EnvSpecRequest().encode()))
+            info = self._session.info
+            neighbours = {str(z) for z in (*info.peers_zid(), *info.routers_zid())}
+            self._routed = self._worker_zid is not None and self._worker_zid not in neighbours
         except BaseException:
             self.close()
             raise
@@ -264,16 +281,38 @@ class RemoteVectorEnv(_VectorBase):
             if sample is None:
                 return
             if sample.kind == zenoh.SampleKind.PUT:
-                if self._alive is not False:  # a worker that died stays dead for this client
-                    self._alive = True
+                self._alive = True
             else:
                 self._alive = False
+                if self._lost_at is None:
+                    self._lost_at = time.monotonic()
 
     def _check_alive(self) -> None:
         self._drain_liveliness()
-        if self._alive is False:
-            raise EnvWorkerDied(f"env worker {self.worker_id!r} is gone (its liveliness token was withdrawn: "
-                                "killed, crashed or stopped); open a new RemoteVectorEnv once it is back")
+        if self._dead is None and self._alive is False and (
+                not self._routed or time.monotonic() - self._lost_at > self.reconnect_timeout):
+            # a worker that died stays dead for this client
+            self._dead = (f"env worker {self.worker_id!r} is gone (its liveliness token was withdrawn: "
+                          "killed, crashed or stopped"
+                          + (f"; unseen for {self.reconnect_timeout:.0f} s through the router" if self._routed else "")
+                          + "); open a new RemoteVectorEnv once it is back")
+        if self._dead is not None:
+            raise EnvWorkerDied(self._dead)
+
+    def _check_replier(self, reply: Any) -> None:
+        """Learn the worker's session from its first reply; after a loss, the reply must come from it."""
+        if self._worker_zid is not None and self._lost_at is None:
+            return  # the usual case: nothing to check
+        replier = reply.replier_id  # the replying queryable: its session's zid and its own entity id
+        replier = None if replier is None else str(replier.zid)
+        if self._worker_zid is None:
+            self._worker_zid = replier
+        elif self._lost_at is not None and replier is not None:
+            if replier != self._worker_zid:
+                self._dead = (f"env worker {self.worker_id!r} was restarted (another process answers under its "
+                              "id; its envs were reset); open a new RemoteVectorEnv")
+                raise EnvWorkerDied(self._dead)
+            self._lost_at = None
 
     def _wait_until_ready(self, timeout: float) -> None:
         for _ in attempts(timeout, delay=0.01):
@@ -281,7 +320,7 @@ class RemoteVectorEnv(_VectorBase):
             if self._alive:
                 return
         raise EnvUnavailable(f"env worker {self.worker_id!r} did not become ready within {timeout:.1f} s "
-                             f"(connect={list(self._options.connect)}, namespace={self._options.namespace})")
+                             f"({describe(self._options)})")
 
     def _next_seq(self) -> int:
         seq, self._seq = self._seq, self._seq + 1
@@ -298,6 +337,7 @@ class RemoteVectorEnv(_VectorBase):
         problem = "no reply"
         for _ in attempts(self.retry_deadline, delay=0.005, max_delay=0.25):
             for reply in querier.get(payload=payload):
+                self._check_replier(reply)
                 if reply.ok is not None:
                     return reply.ok.payload.to_bytes()
                 data = reply.err.payload.to_bytes()

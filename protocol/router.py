@@ -10,11 +10,13 @@ for clients and peers just the same.  On one machine no router is needed (peers 
 from __future__ import annotations
 
 import argparse
+import logging
 import signal
 import sys
 import threading
 
-from .session import DEFAULT_ENDPOINT, SessionOptions, open_session
+from .session import (DEFAULT_ENDPOINT, SessionOptions, add_zenoh_config_argument, config_dict, listen_endpoints,
+                      open_session, session_config)
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -22,16 +24,18 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     router.add_argument("--listen", action="append", default=None, help=f"endpoint (repeatable; default {DEFAULT_ENDPOINT})")
     router.add_argument("--connect", action="append", default=[], help="other routers to connect to")
     router.add_argument("--namespace", default=None)
+    add_zenoh_config_argument(router)
     router.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     try:
-        options = SessionOptions(listen=args.listen or [DEFAULT_ENDPOINT], connect=args.connect, mode="router",
-                                 namespace=args.namespace)
+        options = SessionOptions(listen=args.listen or (), default_listen=[DEFAULT_ENDPOINT], connect=args.connect,
+                                 mode="router", namespace=args.namespace, config_file=args.zenoh_config)
     except ValueError as exc:
         print(f"tma router: {exc}", file=sys.stderr)
         return 2
+    logging.basicConfig(level=logging.WARNING, format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     stop = threading.Event()
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: stop.set())
@@ -41,7 +45,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"tma router: cannot start: {exc}", file=sys.stderr)
         return 1
     try:
-        print(f"zenoh router ready on {', '.join(options.listen)}", flush=True)
+        endpoints = listen_endpoints(config_dict(session_config(options)))
+        print(f"zenoh router ready on {', '.join(endpoints)}", flush=True)
         while not stop.wait(0.5):
             pass
     finally:

@@ -27,7 +27,7 @@ from pathlib import Path
 from typing import Any, Protocol
 
 from protocol.name_value import parse_name_values
-from protocol.session import DEFAULT_ENDPOINT
+from protocol.session import DEFAULT_ENDPOINT, SessionOptions, add_zenoh_config_argument
 
 ENVS = ("stump_tracks", "parkour")
 # The test set a student is evaluated on when --test-set is not given: Stump Tracks has one; in
@@ -54,6 +54,7 @@ def add_parser(sub: argparse._SubParsersAction, local_teacher: LocalTeacherFacto
     who.add_argument("--teacher", metavar="local:NAME", help="an in-process teacher, e.g. local:alp_gmm")
     tr.add_argument("--connect", action="append", default=None, help=f"daemon endpoint (default {DEFAULT_ENDPOINT})")
     tr.add_argument("--namespace", default=None)
+    add_zenoh_config_argument(tr)
     tr.add_argument("--create", metavar="TEACHER", default=None,
                     help="create the remote curriculum with this teacher when it does not exist")
     tr.add_argument("--ek", default="low", choices=("none", "low", "high"), help="expert knowledge (created teachers)")
@@ -122,11 +123,22 @@ def _remote_env(args: argparse.Namespace):
 
     from protocol.remote_env import DEFAULT_ENV_ENDPOINT, RemoteEnv
 
-    env = RemoteEnv(args.env_worker, connect=args.env_connect or [DEFAULT_ENV_ENDPOINT], namespace=args.namespace,
-                    ready_timeout=30.0)
+    options = _session_options(args, args.env_connect, DEFAULT_ENV_ENDPOINT)
+    env = RemoteEnv(args.env_worker, session_options=options, ready_timeout=30.0)
     if args.max_episode_steps:
         return gymnasium.wrappers.TimeLimit(env, args.max_episode_steps)
     return env
+
+
+def _session_options(args: argparse.Namespace, connect: list[str] | None, default: str) -> SessionOptions:
+    """The session of the teacher client or of the remote env (ValueError: bad namespace or zenoh config)."""
+    return SessionOptions(connect=connect or (), default_connect=[default], namespace=args.namespace,
+                          config_file=args.zenoh_config)
+
+
+def _env_failure(exc: Exception) -> str:
+    from protocol import EnvWorkerDied
+    return "is gone (killed, crashed or stopped)" if isinstance(exc, EnvWorkerDied) else "stopped answering"
 
 
 def default_test_set(env: str, body: str) -> str:
@@ -157,8 +169,9 @@ def _build_teacher(args: argparse.Namespace, resumes: int):
                           seed=args.seed if args.teacher_seed is None else args.teacher_seed,
                           rugged_seed=args.rugged_seed, client_id=f"local-r{resumes}")
     from protocol import TeacherClient
-    client = TeacherClient(args.teacher_curriculum, connect=args.connect or [DEFAULT_ENDPOINT],
-                           namespace=args.namespace, client_id=f"student-{args.seed}-{uuid.uuid4().hex[:8]}")
+    options = _session_options(args, args.connect, DEFAULT_ENDPOINT)
+    client = TeacherClient(args.teacher_curriculum, session_options=options,
+                           client_id=f"student-{args.seed}-{uuid.uuid4().hex[:8]}")
     client.open()
     try:
         client.wait_until_ready(30)
@@ -201,7 +214,8 @@ def cmd_train(args: argparse.Namespace) -> int:
 
     try:
         test_tasks = _test_tasks(args)
-    except ValueError as e:  # unknown body or test set
+        _session_options(args, args.connect, DEFAULT_ENDPOINT)  # fail here, not after torch loads
+    except ValueError as e:  # unknown body or test set, bad namespace or zenoh config
         print(f"tma student train: {e}", file=sys.stderr)
         return 2
 
@@ -236,7 +250,7 @@ def cmd_train(args: argparse.Namespace) -> int:
                          final_eval=not args.no_final_eval, reset_every=args.reset_every,
                          monitor_every=args.monitor_every, monitor_samples=args.monitor_samples,
                          checkpoint_every=args.checkpoint_every, progress=not args.no_progress)
-    from protocol import TeacherError
+    from protocol import EnvUnavailable, TeacherError
     try:
         teacher = _build_teacher(args, resumes)
     except TeacherError as e:  # unknown teacher or space, bad hyperparameters, no daemon, ...
@@ -256,7 +270,13 @@ def cmd_train(args: argparse.Namespace) -> int:
                           replayable_env=not args.env_worker, tensorboard_dir=args.tensorboard)
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, lambda *_: trainer.request_stop())
-        summary = trainer.run()
+        try:
+            summary = trainer.run()
+        except EnvUnavailable as e:  # the trainer released the cut episode's task and checkpointed
+            print(f"tma student train: env worker {args.env_worker!r} {_env_failure(e)} at step {trainer.step}; "
+                  f"a checkpoint of that step is in {run_dir}: restart the worker, then run the same command "
+                  "with --resume", file=sys.stderr)
+            return 1
     finally:
         teacher.close()
         train_env.close()

@@ -33,6 +33,11 @@ teacher a resumed run equals an uninterrupted one, bitwise on CPU. A remote teac
 state in the daemon: it has also seen the episodes reported after the last checkpoint. A remote
 env (an env worker, ``replayable_env=False``) cannot be rebuilt: a resume drops the episode in
 progress (logged as ``abandoned``; its task stays pending) and starts a new one.
+
+A remote env whose worker dies or stops answering (``protocol.EnvUnavailable``, e.g.
+``EnvWorkerDied``) ends ``run()``: the cut episode is logged as ``abandoned`` and its task
+released at the teacher, a checkpoint of that step is written, and the exception propagates;
+a resume (with the worker back) continues from that step with a new episode.
 """
 
 from __future__ import annotations
@@ -177,6 +182,7 @@ class Trainer:
         self.episodes = 0
         self.resumes = 0
         self.episode: Episode | None = None
+        self._starting: Task | None = None  # a task sampled for an episode whose reset has not returned
         self.curve: list[tuple[int, float]] = []
         self.recent_returns: deque[float] = deque(maxlen=20)
         self._stop = threading.Event()
@@ -221,7 +227,9 @@ class Trainer:
         rng_state = self._env_rng_state()
         t0 = time.perf_counter()
         seed, self._first_reset_seed = self._first_reset_seed, None
+        self._starting = report_as if report_as is not None else task
         obs, _ = self.env.reset(seed=seed, options={"task": task.named})
+        self._starting = None
         self.timers.total["env"] += time.perf_counter() - t0
         self.episode = Episode(task, report_as if report_as is not None else task, rng_state, obs)
         if self.needs_steps:
@@ -288,7 +296,10 @@ class Trainer:
                 if bar is not None and (self.step % 200 == 0 or self.step == cfg.steps):
                     bar.update(self.step - bar.n)
                     bar.set_postfix(self._postfix(), refresh=False)
-        except BaseException:
+        except BaseException as exc:
+            from protocol import EnvUnavailable
+            if isinstance(exc, EnvUnavailable):
+                self._checkpoint_cut_episode()
             self.log.close()  # what was logged after the last checkpoint is cut when resuming
             self._close_mirrors()
             raise
@@ -316,6 +327,17 @@ class Trainer:
         self.env.close()
         write_atomically(self.run_dir / SUMMARY, json.dumps(summary, indent=2))  # the launcher reads it to tell done
         return summary
+
+    def _checkpoint_cut_episode(self) -> None:
+        """The env failed mid-episode: release its task, log it as abandoned, checkpoint this step."""
+        ep, task = self.episode, self.episode.report_as if self.episode is not None else self._starting
+        if task is not None:
+            if hasattr(self.teacher, "release_task"):
+                self.teacher.release_task(task)
+            self.log.write({"kind": "abandoned", "step": self.step, "task_id": task if isinstance(task, int) else task.id,
+                            "length": ep.length if ep is not None else 0})
+        self.episode = self._starting = None
+        self.checkpoint()
 
     def _close_mirrors(self) -> None:
         for mirror in self._mirrors:

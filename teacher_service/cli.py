@@ -141,6 +141,8 @@ def cmd_serve(args: argparse.Namespace) -> int:
 
 def cmd_info(args: argparse.Namespace) -> int:
     """Print, as a JSON list, the info of every daemon seen on the bus (the image's healthcheck)."""
+    import zenoh
+
     from protocol.client import TeacherClient
     from protocol.errors import TeacherError
 
@@ -158,6 +160,10 @@ def cmd_info(args: argparse.Namespace) -> int:
             infos = [client.daemon_info(daemon_id) for daemon_id in client.wait_until_ready(args.timeout)]
     except (TeacherError, ValueError) as exc:
         print(f"tma teacher info: {exc}", file=sys.stderr)
+        return 1
+    except zenoh.ZError as exc:  # e.g. a client-mode session that cannot reach its router
+        print(f"tma teacher info: cannot join the bus: {str(exc).splitlines()[0] if str(exc) else exc!r}",
+              file=sys.stderr)
         return 1
     print(json.dumps(infos, indent=2, default=str))
     return 0

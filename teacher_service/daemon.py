@@ -9,6 +9,12 @@ Tasks never reported leave ``pending`` by events too: a client's ``release`` of 
 episodes it cut short, and, after a sample leaves more than ``max_pending`` tasks pending (a crashed
 client's tasks), an ``expire`` event for the oldest.  Both are logged, so a replay needs no policy.
 
+Keys: describe and stats are served on a curriculum's ``control`` key, create, delete and snapshot
+on its ``admin`` key (an ACL can allow one and not the other); an op on the other key, and a
+query whose key holds a wildcard (``*``, ``**``, ``$*``: zenoh would route one such query to
+several queryables, past an ACL written for one key), get ``BAD_REQUEST`` and change nothing.  A
+step batch published on a wildcard key is dropped likewise.
+
 Concurrency: zenoh may call handlers from several threads; one lock serialises every state change,
 so events are applied in exactly the order they are logged. A report that would make its teacher
 wait for a deferred result (a model fit or training step still running in the fit worker) is held
@@ -36,15 +42,16 @@ import zenoh
 
 from protocol.errors import (BadRequest, CurriculumExists, ErrorCode, InternalError, TeacherError, UnknownCurriculum)
 from protocol.keys import Keys, check_name
-from protocol.messages import (ControlRequest, CreateSpec, ErrorReply, ReleaseReply, ReleaseRequest, ReportReply,
-                               ReportRequest, SampleReply, SampleRequest, StepBatch, WireTask, decode_info_request,
-                               encode_reply)
+from protocol.messages import (ADMIN_OPS, READ_OPS, ControlRequest, CreateSpec, ErrorReply, ReleaseReply,
+                               ReleaseRequest, ReportReply, ReportRequest, SampleReply, SampleRequest, StepBatch,
+                               WireTask, decode_info_request, encode_reply)
 from protocol.session import SessionOptions, open_session
 
 from .curriculum import Curriculum, CurriculumConfigError
 from .fit_pool import FitWorkerPool
 from .held_reports import HeldReports
 from .hosted import HostedCurriculum
+from .snapshots import SnapshotWriter
 from .store import DaemonStore
 from .teachers.registry import TEACHERS
 from .teachers.torch_utils import torch_available
@@ -82,6 +89,7 @@ class TeacherDaemon:
         self.keys = Keys(root)
         self.daemon_id = check_name(daemon_id or f"teacher-{uuid.uuid4().hex[:8]}", "daemon id")
         self.store = DaemonStore(Path(state_dir), fsync) if state_dir is not None else None
+        self._snapshots = SnapshotWriter() if self.store is not None else None  # writes snapshots off the lock
         self.snapshot_every = snapshot_every
         self.snapshot_interval_s = snapshot_interval_s
         self.monitor_interval_s = monitor_interval_s
@@ -117,6 +125,7 @@ class TeacherDaemon:
         s, k = self._session, self.keys
         self._declared = [
             s.declare_queryable(k.teacher_any("control"), self._guard(self._on_control)),
+            s.declare_queryable(k.teacher_any("admin"), self._guard(self._on_admin)),
             s.declare_queryable(k.teacher_any("sample"), self._guard(self._on_sample)),
             s.declare_queryable(k.teacher_any("report"), self._guard(self._on_report, pass_query=True)),
             s.declare_queryable(k.teacher_any("release"), self._guard(self._on_release)),
@@ -154,6 +163,8 @@ class TeacherDaemon:
         with self._lock:
             for hosted in self.curricula.values():
                 hosted.close()
+        if self._snapshots is not None:
+            self._snapshots.close()
         if self._session is not None:
             self._session.close()
             self._session = None
@@ -189,7 +200,7 @@ class TeacherDaemon:
                 self.faulted_on_restore[name] = f"{type(exc).__name__}: {exc}"
                 log.exception("could not restore curriculum %s; it is not served", name)
                 continue
-            self.curricula[name] = HostedCurriculum(curriculum, store)
+            self.curricula[name] = HostedCurriculum(curriculum, store, self._snapshots)
             log.info("restored curriculum %s: %d events replayed, %d episodes", name, len(events),
                      curriculum.episodes)
 
@@ -200,6 +211,10 @@ class TeacherDaemon:
         for a handler that may answer later)."""
         def callback(query: zenoh.Query) -> None:
             key = query.key_expr  # each access builds a new object: read it once
+            if _is_wildcard(key):
+                query.reply_err(ErrorReply(ErrorCode.BAD_REQUEST, f"wildcard keys are refused: {key} "
+                                           "(name one curriculum and one op)").encode())
+                return
             payload = query.payload
             raw = payload.to_bytes() if payload is not None else b""
             self._answer(query, key, (lambda: handler(key, raw, query)) if pass_query else (lambda: handler(key, raw)))
@@ -303,6 +318,8 @@ class TeacherDaemon:
 
     def _on_steps(self, sample: zenoh.Sample) -> None:
         try:
+            if _is_wildcard(sample.key_expr):
+                raise BadRequest(f"wildcard keys are refused: {sample.key_expr}")
             batch = StepBatch.decode(sample.payload.to_bytes())
             with self._lock:
                 hosted = self._hosted(sample.key_expr)
@@ -318,14 +335,26 @@ class TeacherDaemon:
     # ------------------------------------------------------------------------------ control requests
 
     def _on_control(self, key: zenoh.KeyExpr, payload: bytes) -> bytes:
+        return self._control_op(key, payload, "control")
+
+    def _on_admin(self, key: zenoh.KeyExpr, payload: bytes) -> bytes:
+        return self._control_op(key, payload, "admin")
+
+    def _control_op(self, key: zenoh.KeyExpr, payload: bytes, served: str) -> bytes:
+        """A control request that came on the ``served`` key op (``control`` or ``admin``)."""
         request = ControlRequest.decode(payload)
-        if request.op == "create":
-            _import_extras(request.create.teacher)
         name = self.keys.curriculum_of(str(key))
         try:
             check_name(name, "curriculum name")
         except ValueError as exc:
             raise BadRequest(str(exc)) from None
+        if request.key_op != served:
+            kind = "administrative" if request.key_op == "admin" else "read-only"
+            raise BadRequest(f"control op {request.op!r} is not served on {self.keys.teacher(name, served)}: "
+                             f"{kind} ops ({', '.join(ADMIN_OPS if request.key_op == 'admin' else READ_OPS)}) "
+                             f"go to {self.keys.teacher(name, request.key_op)}")
+        if request.op == "create":
+            _import_extras(request.create.teacher)
         with self._lock:
             if request.op == "create":
                 return self._create(name, request.create, request.exist_ok)
@@ -358,7 +387,7 @@ class TeacherDaemon:
         if self.store is not None:
             store = self.store.curriculum(name)
             store.create(spec.to_wire())
-        self.curricula[name] = HostedCurriculum(curriculum, store)
+        self.curricula[name] = HostedCurriculum(curriculum, store, self._snapshots)
         log.info("created curriculum %s: teacher=%s space=%s ek=%s seed=%d", name, spec.teacher,
                  curriculum.space.name, spec.expert_knowledge, spec.seed)
         return encode_reply({"created": True, **curriculum.describe()})
@@ -435,7 +464,7 @@ class TeacherDaemon:
                     with self._lock:
                         for hosted in self.curricula.values():
                             if hosted.faulted is None:
-                                hosted.snapshot()
+                                hosted.snapshot(wait=False)
                     last_snapshot = time.monotonic()
             except Exception:
                 log.exception("monitor/snapshot tick failed")
@@ -453,6 +482,10 @@ class TeacherDaemon:
             if publisher is None:
                 publisher = self._publishers[name] = session.declare_publisher(self.keys.teacher(name, "monitor"))
             publisher.put(payload)
+
+
+def _is_wildcard(key: zenoh.KeyExpr) -> bool:
+    return "*" in str(key)  # covers *, ** and $*; names never hold one (protocol.keys.check_name)
 
 
 def _import_extras(teacher: str) -> None:

@@ -4,18 +4,30 @@
 path), where a teacher bug marks the curriculum faulted (it is then no longer served: its state may
 be half-updated), where the snapshot policy lives, and where the monitor stream's per-curriculum
 cursor and active clients are kept.  Not thread-safe: the daemon calls it with its lock held.
+
+An event the store cannot log (a full or read-only disk, an I/O error) is not applied: the request
+gets an ``INTERNAL`` error naming the state directory and the OS error, the curriculum stays
+served, and the next event that can be logged is acknowledged as usual.
+
+Snapshots: with a :class:`~teacher_service.snapshots.SnapshotWriter`, the lock is held only to copy
+the state and start the new log segment; the writer packs and writes it.  At most one snapshot per
+curriculum is in flight: one that falls due meanwhile is taken at the first event after it is
+written.  ``snapshot()`` (the admin op, delete, close) waits until its file is written, with the
+lock held; the policy's own snapshots (``snapshot_if_due``, ``snapshot(wait=False)``) do not.
 """
 
 from __future__ import annotations
 
 import logging
 import time
+from concurrent.futures import Future
 from typing import Any
 
 from protocol.errors import InternalError
 from protocol.messages import MonitorMessage
 
 from .curriculum import Curriculum
+from .snapshots import SnapshotWriter, detached
 from .store import CurriculumStore
 
 log = logging.getLogger("tma.teacher.daemon")
@@ -24,15 +36,20 @@ CLIENT_ACTIVE_S = 10.0  # a client counts as active in monitor messages this lon
 
 
 class HostedCurriculum:
-    """A curriculum with its store (None when the daemon runs without a state directory)."""
+    """A curriculum with its store (None when the daemon runs without a state directory) and the
+    daemon's snapshot writer (None: snapshots are written in the calling thread)."""
 
-    def __init__(self, curriculum: Curriculum, store: CurriculumStore | None):
+    def __init__(self, curriculum: Curriculum, store: CurriculumStore | None,
+                 snapshots: SnapshotWriter | None = None):
         self.curriculum = curriculum
         self.store = store
+        self.snapshots = snapshots
         self.events_since_snapshot = 0
         self.faulted: str | None = None
         self.monitored_episodes = 0  # episodes already covered by a monitor message's reports
         self.clients_seen: dict[str, float] = {}  # client id -> monotonic time of its last request
+        self._snapshot_in_flight: Future | None = None
+        self._log_failing = False
 
     @property
     def name(self) -> str:
@@ -44,7 +61,7 @@ class HostedCurriculum:
     def record(self, event: dict[str, Any]) -> Any:
         """Log ``event``, then apply it; returns what :meth:`Curriculum.apply` returns."""
         if self.store is not None:
-            self.store.append(event)
+            self._log(event)
         self.events_since_snapshot += 1
         try:
             return self.curriculum.apply(event)
@@ -53,19 +70,79 @@ class HostedCurriculum:
             log.exception("curriculum %s faulted while applying %s", self.name, event.get("op"))
             raise InternalError(f"curriculum {self.name!r} faulted: {self.faulted}") from None
 
-    def snapshot(self) -> None:
-        if self.store is not None and self.events_since_snapshot:
-            self.store.snapshot(self.curriculum.state_dict())
+    def _log(self, event: dict[str, Any]) -> None:
+        try:
+            self.store.append(event)
+        except OSError as exc:
+            if not self._log_failing:
+                log.error("curriculum %s: could not log a %s event in %s: %s; requests get an error until the "
+                          "log can be written", self.name, event.get("op"), self.store.state_dir, exc)
+            self._log_failing = True
+            raise InternalError(f"could not log the event: {exc} (state dir {self.store.state_dir}); "
+                                "nothing was applied") from None
+        if self._log_failing:
+            self._log_failing = False
+            log.warning("curriculum %s: the log is written again; requests are acknowledged", self.name)
+
+    def snapshot(self, wait: bool = True) -> None:
+        """Snapshot the state after every event logged so far, if any came since the last snapshot.
+
+        ``wait``: return once the file is written (also the one in flight; raises InternalError if
+        it could not be); otherwise hand it to the writer and return, or skip it while the previous
+        one is in flight (the next due check takes it)."""
+        if self.store is None:
+            self.events_since_snapshot = 0
+            return
+        previous = self._snapshot_in_flight
+        if previous is not None and not previous.done():
+            if not wait:
+                return
+            previous.exception()  # waits
+        retry = wait and previous is not None and previous.exception() is not None
+        if self.events_since_snapshot or retry:
+            self._start_snapshot(wait)
+        newest = self._snapshot_in_flight
+        if wait and newest is not None and newest.exception() is not None:
+            raise InternalError(f"could not write the snapshot: {newest.exception()} "
+                                f"(state dir {self.store.state_dir})")
+
+    def _start_snapshot(self, wait: bool) -> None:
+        try:
+            segment = self.store.begin_snapshot()
+        except OSError as exc:
+            self.events_since_snapshot = 0  # try again after another period, not at every event
+            log.warning("curriculum %s: could not start a snapshot in %s: %s", self.name, self.store.directory, exc)
+            if wait:
+                raise InternalError(f"could not snapshot: {exc} (state dir {self.store.state_dir})") from None
+            return
+        state = detached(self.curriculum.state_dict())
         self.events_since_snapshot = 0
+        if self.snapshots is not None:
+            self._snapshot_in_flight = self.snapshots.submit(self.store, segment, state)
+            return
+        future: Future = Future()
+        try:
+            self.store.write_snapshot(segment, state)
+            future.set_result(None)
+        except Exception as exc:
+            log.warning("could not write the snapshot of curriculum %s in %s: %s", self.name, self.store.directory,
+                        exc)
+            future.set_exception(exc)
+        self._snapshot_in_flight = future
 
     def snapshot_if_due(self, every: int) -> None:
         if self.events_since_snapshot >= every:
-            self.snapshot()
+            self.snapshot(wait=False)
 
     def close(self) -> None:
-        """Snapshot (unless faulted) and close the store."""
-        if self.faulted is None:
-            self.snapshot()
+        """Snapshot (unless faulted), wait for the snapshot in flight and close the store."""
+        try:
+            if self.faulted is None:
+                self.snapshot()
+            elif self._snapshot_in_flight is not None:
+                self._snapshot_in_flight.exception()  # waits; a failure was logged
+        except InternalError as exc:
+            log.warning("curriculum %s: no final snapshot (%s); the log keeps every event", self.name, exc)
         if self.store is not None:
             self.store.close()
 
@@ -80,3 +157,4 @@ class HostedCurriculum:
         return MonitorMessage(curriculum=self.name, time=time.time(), stats=c.stats(), teacher=c.teacher_state(),
                               samples=c.non_exploratory_samples(samples), daemon=daemon_id, interval=interval_s,
                               reports=reports, clients_active=len(self.clients_seen))
+

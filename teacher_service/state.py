@@ -3,13 +3,16 @@
 Teachers return plain Python structures from ``state_dict()``; they may contain numpy arrays,
 numpy scalars and integers wider than 64 bits (numpy's PCG64 state).  ``pack_state`` turns such a
 structure into bytes and ``unpack_state`` restores it exactly, so a restored teacher continues
-bit-for-bit.  ``state_digest`` gives a stable hash of a state, used to compare two teachers.
+bit-for-bit; ``pack_state_pieces`` gives the same bytes in pieces, arrays as views of their data
+(for a writer that should neither hold the GIL nor copy a large state while it writes one).
+``state_digest`` gives a stable hash of a state, used to compare two teachers.
 """
 
 from __future__ import annotations
 
 import hashlib
-from typing import Any
+import struct
+from typing import Any, Iterator
 
 import msgpack
 import numpy as np
@@ -67,6 +70,36 @@ def _big_ints_to_ext(obj: Any) -> Any:
 def pack_state(state: Any) -> bytes:
     """Serialise a teacher state structure to bytes, losslessly."""
     return msgpack.packb(_big_ints_to_ext(state), default=_default, use_bin_type=True, strict_types=True)
+
+
+def pack_state_pieces(state: Any) -> Iterator[bytes | memoryview]:
+    """``pack_state(state)`` in pieces that concatenate to exactly its bytes: a dict's keys and values
+    one by one, and an array's data as a view of the array (no copy; the array must not change
+    until the pieces are written)."""
+    if type(state) is dict:  # exactly dict: pack_state (strict types) packs nothing else as a map
+        yield msgpack.Packer().pack_map_header(len(state))
+        for key, value in state.items():
+            yield pack_state(key)
+            yield from pack_state_pieces(value)
+    elif type(state) is np.ndarray and state.dtype != object:
+        arr = np.ascontiguousarray(state)
+        header = msgpack.packb([arr.dtype.str, list(arr.shape)])
+        yield _ext_header(_NDARRAY, len(header) + arr.nbytes) + header
+        yield memoryview(arr.reshape(-1).view(np.uint8))
+    else:
+        yield pack_state(state)
+
+
+def _ext_header(code: int, length: int) -> bytes:
+    """The msgpack ext header msgpack itself writes for ``length`` bytes of type ``code``."""
+    fixed = {1: 0xD4, 2: 0xD5, 4: 0xD6, 8: 0xD7, 16: 0xD8}.get(length)
+    if fixed is not None:
+        return struct.pack(">Bb", fixed, code)
+    if length < 2**8:
+        return struct.pack(">BBb", 0xC7, length, code)
+    if length < 2**16:
+        return struct.pack(">BHb", 0xC8, length, code)
+    return struct.pack(">BIb", 0xC9, length, code)
 
 
 def unpack_state(data: bytes) -> Any:

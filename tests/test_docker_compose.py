@@ -66,6 +66,7 @@ def test_only_the_daemon_is_health_checked_and_students_wait_for_it():
     assert services["report"]["healthcheck"] == {"disable": True}
 
 
+@pytest.mark.slow  # minutes of real training; make test-docker runs the same on an engine
 def test_compose_commands_run_as_local_processes(tmp_path):
     pytest.importorskip("torch")
     port = free_tcp_port()
@@ -111,6 +112,7 @@ def test_compose_commands_run_as_local_processes(tmp_path):
     assert (bench / "report" / "report.md").exists() and (bench / "report" / "report.html").exists()
 
 
+@pytest.mark.slow  # minutes of real training; make test-docker runs the same on an engine
 def test_a_replica_takes_over_the_seed_of_a_replica_that_died(tmp_path):
     """A claim whose owner is gone (here: a process killed while the worker waits) goes stale, and
     the waiting worker runs that seed instead of exiting with it unfinished."""

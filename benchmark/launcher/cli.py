@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from typing import Any
 
@@ -61,6 +62,8 @@ def _add_selection(parser: argparse.ArgumentParser) -> None:
 
 def add_arguments(run: argparse.ArgumentParser, worker: argparse.ArgumentParser,
                   listing: argparse.ArgumentParser, status: argparse.ArgumentParser) -> None:
+    from protocol.session import add_zenoh_config_argument
+
     _add_selection(run)
     run.add_argument("--run-dir", default=None, help="default runs/bench-<profile>-<experiments>")
     run.add_argument("--jobs", type=int, default=1, help="seeds run at once (local backend)")
@@ -72,6 +75,7 @@ def add_arguments(run: argparse.ArgumentParser, worker: argparse.ArgumentParser,
     run.add_argument("--daemon-host", default="127.0.0.1",
                      help="address the started daemon listens on (0.0.0.0 for students on other hosts)")
     run.add_argument("--daemon-port", type=int, default=None)
+    add_zenoh_config_argument(run)
     run.set_defaults(func=cmd_run)
 
     _add_selection(worker)
@@ -80,6 +84,7 @@ def add_arguments(run: argparse.ArgumentParser, worker: argparse.ArgumentParser,
     worker.add_argument("--namespace", default=None)
     worker.add_argument("--poll-every", type=float, default=30.0, metavar="SECONDS",
                         help="while other workers hold runs, look for stale claims this often (default 30)")
+    add_zenoh_config_argument(worker)
     worker.set_defaults(func=cmd_worker)
 
     listing.add_argument("--profile", default="quick")
@@ -88,6 +93,20 @@ def add_arguments(run: argparse.ArgumentParser, worker: argparse.ArgumentParser,
     status.add_argument("run_dir", metavar="RUN_DIR", help="a tma bench run directory")
     status.add_argument("--json", action="store_true", help="one JSON object instead of lines")
     status.set_defaults(func=cmd_status)
+
+
+def _zenoh_config(args: argparse.Namespace, prog: str) -> tuple[bool, str | None]:
+    """(ok, the absolute path of ``--zenoh-config``): students and Ray tasks may run elsewhere."""
+    from protocol.session import SessionOptions
+
+    if args.zenoh_config is None:
+        return True, None
+    try:
+        SessionOptions(connect=args.connect or (), namespace=args.namespace, config_file=args.zenoh_config)
+    except ValueError as e:
+        print(f"{prog}: {e}", file=sys.stderr)
+        return False, None
+    return True, os.path.abspath(args.zenoh_config)
 
 
 def _plan(args: argparse.Namespace, prog: str) -> list[dict[str, Any]] | None:
@@ -114,7 +133,8 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     prog = f"{PROG} run"
     specs = _plan(args, prog)
-    if specs is None:
+    ok, zenoh_config = _zenoh_config(args, prog)
+    if specs is None or not ok:
         return 2
     run_dir = args.run_dir or f"runs/bench-{args.profile}-{'-'.join(args.experiments)}"
     try:
@@ -122,7 +142,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         outcome = launch(run_dir, specs, args.experiments, args.profile, backend, daemon_host=args.daemon_host,
                          daemon_port=args.daemon_port, connect=args.connect, namespace=args.namespace,
                          threads=args.threads, device=args.device, checkpoint_every=args.checkpoint_every,
-                         progress_every=args.progress_every)
+                         progress_every=args.progress_every, zenoh_config=zenoh_config)
     except (RunDirError, ImportError, ValueError, RuntimeError) as e:  # RuntimeError: the daemon did not start
         print(f"{prog}: {e}", file=sys.stderr)
         return 2
@@ -138,10 +158,11 @@ def cmd_worker(args: argparse.Namespace) -> int:
 
     prog = f"{PROG} worker"
     specs = _plan(args, prog)
-    if specs is None:
+    ok, zenoh_config = _zenoh_config(args, prog)
+    if specs is None or not ok:
         return 2
     options = JobOptions(connect=args.connect, namespace=args.namespace, threads=args.threads, device=args.device,
-                         checkpoint_every=args.checkpoint_every)
+                         checkpoint_every=args.checkpoint_every, zenoh_config=zenoh_config)
     try:
         outcome = work(args.run_dir, specs, args.experiments, args.profile, options,
                        progress_every=args.progress_every, poll_s=args.poll_every)

@@ -36,6 +36,7 @@ class JobOptions:
     device: str = "cpu"
     checkpoint_every: int | None = None   # None: a tenth of the budget, between 1,000 and 50,000 steps
     extra_student_args: Sequence[str] = field(default_factory=tuple)
+    zenoh_config: str | None = None       # zenoh config file of the students' sessions
 
 
 def checkpoint_period(steps: int, requested: int | None) -> int:
@@ -57,6 +58,8 @@ def student_command(spec: dict[str, Any], run_path: Path, options: JobOptions, r
            "--run-dir", str(run_path), "--run-info", json.dumps({"bench": spec})]
     for endpoint in options.connect:
         cmd += ["--connect", endpoint]
+    if options.zenoh_config:
+        cmd += ["--zenoh-config", options.zenoh_config]
     if spec.get("eval_tasks") is not None:
         cmd += ["--eval-tasks", str(spec["eval_tasks"])]
     if spec.get("max_episode_steps"):
@@ -70,10 +73,11 @@ def student_command(spec: dict[str, Any], run_path: Path, options: JobOptions, r
 
 def create_curriculum(spec: dict[str, Any], options: JobOptions) -> None:
     from benchmark.catalogue import RunSpec
-    from protocol import TeacherClient
+    from protocol import SessionOptions, TeacherClient
 
-    with TeacherClient(spec["curriculum_name"], connect=list(options.connect), namespace=options.namespace,
-                       client_id=f"bench-{os.getpid()}") as client:
+    session = SessionOptions(connect=list(options.connect), namespace=options.namespace,
+                             config_file=options.zenoh_config)
+    with TeacherClient(spec["curriculum_name"], session_options=session, client_id=f"bench-{os.getpid()}") as client:
         client.wait_until_ready(60)
         client.create(**RunSpec.from_dict(spec).create_kwargs(), exist_ok=True)
 

@@ -97,9 +97,10 @@ def launch(bench_dir: str | Path, specs: Sequence[dict[str, Any]], experiments: 
            backend: Any, *, daemon_host: str = "127.0.0.1", daemon_port: int | None = None,
            connect: Sequence[str] | None = None, namespace: str | None = None, threads: int = 1,
            device: str = "cpu", checkpoint_every: int | None = None, progress_every: float = 0.0,
-           say: Say = _print) -> dict[str, Any]:
+           zenoh_config: str | None = None, say: Say = _print) -> dict[str, Any]:
     """Run every seed of ``specs`` not done yet; returns ``{"counts": {...}, "results": [...],
-    "interrupted": bool}``. With ``connect`` the seeds use that daemon instead of starting one."""
+    "interrupted": bool}``. With ``connect`` the seeds use that daemon instead of starting one.
+    ``zenoh_config`` goes to the started daemon and to every student."""
     from teacher_service.launcher import DaemonProcess, free_tcp_port
 
     run_dir = BenchRunDir(bench_dir)
@@ -124,10 +125,12 @@ def launch(bench_dir: str | Path, specs: Sequence[dict[str, Any]], experiments: 
         if connect is None:
             namespace = namespace or bench_namespace(run_dir.path)
             daemon = DaemonProcess(daemon_port or free_tcp_port(), run_dir.daemon_state, namespace=namespace,
-                                   log_path=run_dir.path / "daemon.log", host=daemon_host).start(timeout=60)
+                                   log_path=run_dir.path / "daemon.log", host=daemon_host,
+                                   extra_args=["--zenoh-config", zenoh_config] if zenoh_config else ()
+                                   ).start(timeout=60)
             connect = [_advertised(daemon.endpoint)]
         options = JobOptions(connect=list(connect), namespace=namespace, threads=threads, device=device,
-                             checkpoint_every=checkpoint_every)
+                             checkpoint_every=checkpoint_every, zenoh_config=zenoh_config)
         started = time.monotonic()
         with ProgressPrinter(run_dir, todo, progress_every, say):
             for index, result in enumerate(backend.run(todo, str(run_dir.path), options), 1):

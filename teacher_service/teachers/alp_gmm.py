@@ -48,7 +48,9 @@ class ALPGMM(GMMTeacher):
 
     def __init__(self, space, knowledge, seed, **hyperparameters):
         self._index = NearestNeighbourIndex(space.ndim)
-        self._returns: list[float] = []  # latest return of each distinct task, by index position
+        # Latest return of each distinct task, by index position: an array (grown by doubling) so that
+        # a state copy of a long history is one memcpy, not a list conversion, under the daemon's lock.
+        self._returns = np.empty(64, dtype=np.float64)
         self._task_ids: dict[bytes, int] = {}
         self._window: list[np.ndarray] = []  # [task..., ALP] rows since the last fit
         super().__init__(space, knowledge, seed, **hyperparameters)
@@ -67,12 +69,15 @@ class ALPGMM(GMMTeacher):
         key = task_key(task)
         known = self._task_ids.get(key)
         if known is not None:
-            alp = abs(episodic_return - self._returns[known])
+            alp = abs(episodic_return - float(self._returns[known]))
             self._returns[known] = episodic_return
             return alp
-        alp = abs(episodic_return - self._returns[self._index.nearest(task)[0]]) if self._returns else 0.0
-        self._task_ids[key] = self._index.add(task)
-        self._returns.append(episodic_return)
+        alp = abs(episodic_return - float(self._returns[self._index.nearest(task)[0]])) if len(self._index) else 0.0
+        index = self._index.add(task)
+        if index == len(self._returns):
+            self._returns = np.concatenate([self._returns, np.empty_like(self._returns)])
+        self._returns[index] = episodic_return
+        self._task_ids[key] = index
         return alp
 
     def episodic_update(self, task: np.ndarray, episodic_return: float, success: bool) -> None:
@@ -91,7 +96,7 @@ class ALPGMM(GMMTeacher):
         return {
             **self._gmm_state(),
             "tasks": self._index.points.copy(),
-            "returns": np.array(self._returns, dtype=np.float64),
+            "returns": self._returns[:len(self._index)].copy(),
             "window": np.array(self._window, dtype=np.float64).reshape(-1, ndim + 1),
         }
 
@@ -99,7 +104,9 @@ class ALPGMM(GMMTeacher):
         ndim = self.space.ndim
         tasks = np.array(state["tasks"], dtype=np.float64).reshape(-1, ndim)
         self._index = NearestNeighbourIndex.from_points(tasks, ndim)
-        self._returns = np.asarray(state["returns"], dtype=np.float64).tolist()
+        returns = np.asarray(state["returns"], dtype=np.float64).reshape(-1)
+        self._returns = np.empty(max(64, len(returns)), dtype=np.float64)
+        self._returns[:len(returns)] = returns
         self._task_ids = {task_key(row): i for i, row in enumerate(tasks)}
         self._window = [row.copy() for row in np.array(state["window"], dtype=np.float64).reshape(-1, ndim + 1)]
         self._load_gmm_state(state)

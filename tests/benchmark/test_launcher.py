@@ -35,6 +35,7 @@ def episode_lines(run_path: Path) -> list[dict]:
     return [json.loads(line) for line in open(run_path / "log.jsonl") if '"kind":"episode"' in line]
 
 
+@pytest.mark.slow  # minutes of real training: make test-slow
 def test_smoke_run_end_to_end_then_nothing_is_rerun(tmp_path):
     bench = tmp_path / "bench"
     out = tma("bench", "run", *SELECTION, "--jobs", "2", "--run-dir", str(bench), "--progress-every", "1")
@@ -72,6 +73,7 @@ def test_smoke_run_end_to_end_then_nothing_is_rerun(tmp_path):
     assert mtimes == {run_id: (bench / "runs" / run_id / "summary.json").stat().st_mtime_ns for run_id in runs}
 
 
+@pytest.mark.slow  # minutes of real training: make test-slow
 def test_a_killed_launch_resumes_its_seeds_and_keeps_finished_ones(tmp_path):
     bench = tmp_path / "bench"
     selection = [*SELECTION[:-1], "1", "--checkpoint-every", "500", "--jobs", "1", "--run-dir", str(bench)]

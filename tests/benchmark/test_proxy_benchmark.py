@@ -7,6 +7,7 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 
 from benchmark.proxy.cli import run_benchmark
 from benchmark.proxy.execute import run_plan
@@ -15,6 +16,7 @@ from benchmark.proxy.stats import all_tables, markdown_table, summarise, welch_p
 from teacher_service.teachers.registry import TEACHERS
 
 
+@pytest.mark.slow  # over a minute: make test-slow
 def test_daemon_and_in_process_paths_give_identical_runs(tmp_path):
     # ALP-GMM refits its GMM twice within 300 episodes (in the daemon's fit pool); SPDL would ask the
     # student for value estimates over the bus if the benchmark let it wait for them.

@@ -1,6 +1,7 @@
 """A client process for the crash tests: runs episodes against a curriculum, records what it reported.
 
-Usage: python episode_client.py ENDPOINT NAMESPACE CURRICULUM EPISODES OUT_JSON [BATCH]
+Usage: python episode_client.py ENDPOINT NAMESPACE CURRICULUM EPISODES OUT_JSON [BATCH [MODE]]
+(MODE: the zenoh mode, e.g. client to reach the daemon only through a router; default peer.)
 The return of an episode is a fixed function of the task, so the run is reproducible given the
 order of events the daemon applied.
 """
@@ -9,7 +10,7 @@ import json
 import sys
 import time
 
-from protocol import TeacherClient
+from protocol import SessionOptions, TeacherClient
 
 
 def episode_return(params) -> float:
@@ -19,8 +20,10 @@ def episode_return(params) -> float:
 def main() -> int:
     endpoint, namespace, curriculum, episodes, out = sys.argv[1:6]
     batch = int(sys.argv[6]) if len(sys.argv) > 6 else 1
+    mode = sys.argv[7] if len(sys.argv) > 7 else None
     reported = []
-    with TeacherClient(curriculum, connect=endpoint, namespace=namespace, retry_deadline=60.0,
+    options = SessionOptions(connect=[endpoint], namespace=namespace, mode=mode)
+    with TeacherClient(curriculum, session_options=options, retry_deadline=60.0,
                        request_timeout=1.0, report_batch_size=batch) as client:
         client.wait_until_ready(30)
         for _ in range(int(episodes)):
