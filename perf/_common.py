@@ -191,3 +191,56 @@ def emit(result: dict[str, Any]) -> None:
     """The single machine-readable line every perf script ends with."""
     sys.stdout.flush()
     print(json.dumps(result, sort_keys=False), flush=True)
+
+
+class WorkerProcess:
+    """The parent's handle on one client process of a perf script: ``python -m MODULE --worker
+    CONFIG_JSON``, spoken to by JSON lines (its stdout) and text lines (its stdin)."""
+
+    def __init__(self, module: str, config: dict[str, Any], log_path: Path, name: str = "client process"):
+        self.config = config
+        self.log_path = log_path
+        self.name = name
+        with open(log_path, "ab") as log:
+            self.proc = subprocess.Popen([sys.executable, "-m", module, "--worker", json.dumps(config)],
+                                         stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=log,
+                                         env=child_env(), text=True, bufsize=1)
+
+    def read(self) -> dict[str, Any]:
+        assert self.proc.stdout is not None
+        line = self.proc.stdout.readline()
+        if not line:
+            raise RuntimeError(f"{self.name} exited (code {self.proc.poll()}); see {self.log_path}")
+        return json.loads(line)
+
+    def send(self, text: str) -> None:
+        assert self.proc.stdin is not None
+        self.proc.stdin.write(text + "\n")
+        self.proc.stdin.flush()
+
+    def stop(self, timeout: float = 10.0, exit_line: str | None = None) -> None:
+        """Wait for the process to end (after sending ``exit_line``, if given), then terminate or
+        kill it; closes its pipes."""
+        try:
+            if self.proc.poll() is None:
+                if exit_line is not None:
+                    try:
+                        self.send(exit_line)
+                    except (OSError, ValueError):
+                        pass
+                try:
+                    self.proc.wait(timeout)
+                except subprocess.TimeoutExpired:
+                    self.proc.terminate()
+                    try:
+                        self.proc.wait(5)
+                    except subprocess.TimeoutExpired:
+                        self.proc.kill()
+                        self.proc.wait()
+        finally:
+            for stream in (self.proc.stdin, self.proc.stdout):
+                if stream is not None:
+                    try:
+                        stream.close()
+                    except OSError:
+                        pass

@@ -44,7 +44,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import subprocess
 import sys
 import tempfile
 import threading
@@ -61,8 +60,8 @@ from protocol.session import SessionOptions, add_zenoh_config_argument, open_ses
 from teacher_service.launcher import DaemonProcess, free_tcp_port
 from teacher_service.store import DaemonStore
 
-from ._common import (CHILD_THREAD_ENV, child_env, cleanup_workdir, emit, percentile, sleep_until_wall,
-                      stop_daemon, unique_namespace)
+from ._common import (CHILD_THREAD_ENV, WorkerProcess, cleanup_workdir, emit, percentile,
+                      sleep_until_wall, stop_daemon, unique_namespace)
 
 KINDS = ("sample", "sample_batch", "report", "report_batch", "release")
 
@@ -201,45 +200,6 @@ def worker_main(config: dict[str, Any]) -> int:
     return 0
 
 
-class Worker:
-    """The parent's handle on one client process."""
-
-    def __init__(self, config: dict[str, Any], log_path: Path):
-        self.log_path = log_path
-        with open(log_path, "ab") as log:
-            self.proc = subprocess.Popen([sys.executable, "-m", "perf.teacher_load", "--worker", json.dumps(config)],
-                                         stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=log, env=child_env(),
-                                         text=True, bufsize=1)
-
-    def read(self) -> dict[str, Any]:
-        assert self.proc.stdout is not None
-        line = self.proc.stdout.readline()
-        if not line:
-            raise RuntimeError(f"client process exited (code {self.proc.poll()}); see {self.log_path}")
-        return json.loads(line)
-
-    def send(self, text: str) -> None:
-        assert self.proc.stdin is not None
-        self.proc.stdin.write(text + "\n")
-        self.proc.stdin.flush()
-
-    def stop(self, timeout: float = 20.0) -> None:
-        try:
-            if self.proc.poll() is None:
-                try:
-                    self.proc.wait(timeout)
-                except subprocess.TimeoutExpired:
-                    self.proc.kill()
-                    self.proc.wait()
-        finally:
-            for stream in (self.proc.stdin, self.proc.stdout):
-                if stream is not None:
-                    try:
-                        stream.close()
-                    except OSError:
-                        pass
-
-
 # ------------------------------------------------------------------------------------ parent
 
 def memory_kb(pid: int) -> dict[str, int]:
@@ -322,7 +282,7 @@ def run(args: argparse.Namespace, workdir: Path, log=print) -> dict[str, Any]:
                            log_path=workdir / "daemon.log", env=dict(CHILD_THREAD_ENV))
     total_clients = args.processes * args.threads
     curricula = [curriculum_name(i) for i in range(args.curricula)]
-    workers: list[Worker] = []
+    workers: list[WorkerProcess] = []
     try:
         # The client processes start with the daemon (their imports overlap its start-up); they
         # only connect and wait: the curricula are created, and the RSS read, before any request.
@@ -333,7 +293,7 @@ def run(args: argparse.Namespace, workdir: Path, log=print) -> dict[str, Any]:
                       "batch": args.batch, "batched_fraction": args.batched_fraction,
                       "release_every": args.release_every, "request_timeout": args.request_timeout,
                       "retry_deadline": args.retry_deadline, "out": str(workdir / f"worker-{p}.npz")}
-            workers.append(Worker(config, workdir / f"worker-{p}.log"))
+            workers.append(WorkerProcess("perf.teacher_load", config, workdir / f"worker-{p}.log", f"client process {p}"))
         daemon.start(timeout=60.0)
         pid = daemon.process.pid
         session = open_session(SessionOptions(connect=[daemon.endpoint], namespace=namespace,
@@ -369,7 +329,7 @@ def run(args: argparse.Namespace, workdir: Path, log=print) -> dict[str, Any]:
             session.close()
     finally:
         for w in workers:
-            w.stop()
+            w.stop(timeout=20.0)
         stop_daemon(daemon)
 
     errors = [e for r in results for e in r["errors"]]

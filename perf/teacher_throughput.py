@@ -35,7 +35,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import subprocess
 import sys
 import tempfile
 import time
@@ -47,8 +46,8 @@ from protocol.keys import Keys
 from protocol.messages import MAX_BATCH, SampleReply, SampleRequest, WireTask
 from protocol.session import SessionOptions, add_zenoh_config_argument, open_session
 
-from ._common import (ECHO_ROOT, child_env, cleanup_workdir, emit, process_cpu_s, raw_call, sleep_until_wall,
-                      start_daemon, start_echo_server, stop_daemon, stop_process, unique_namespace, wait_for_route)
+from ._common import (ECHO_ROOT, WorkerProcess, cleanup_workdir, emit, process_cpu_s, raw_call,
+                      sleep_until_wall, start_daemon, start_echo_server, stop_daemon, stop_process, unique_namespace, wait_for_route)
 
 TARGET_UNBATCHED = 5000
 TARGET_BATCHED = 25000
@@ -146,55 +145,6 @@ def worker_main(config: dict[str, Any]) -> int:
     return 0
 
 
-class Worker:
-    """The parent's handle on one client process."""
-
-    def __init__(self, index: int, config: dict[str, Any], log_path: Path):
-        self.index = index
-        self.config = config
-        with open(log_path, "ab") as log:
-            cmd = [sys.executable, "-m", "perf.teacher_throughput", "--worker", json.dumps(config)]
-            self.proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=log,
-                                         env=child_env(), text=True, bufsize=1)
-        self.log_path = log_path
-
-    def read(self) -> dict[str, Any]:
-        assert self.proc.stdout is not None
-        line = self.proc.stdout.readline()
-        if not line:
-            raise RuntimeError(f"client process {self.index} exited (code {self.proc.poll()}); see {self.log_path}")
-        return json.loads(line)
-
-    def send(self, text: str) -> None:
-        assert self.proc.stdin is not None
-        self.proc.stdin.write(text + "\n")
-        self.proc.stdin.flush()
-
-    def stop(self, timeout: float = 10.0) -> None:
-        try:
-            if self.proc.poll() is None:
-                try:
-                    self.send("exit")
-                except (OSError, ValueError):
-                    pass
-                try:
-                    self.proc.wait(timeout)
-                except subprocess.TimeoutExpired:
-                    self.proc.terminate()
-                    try:
-                        self.proc.wait(5)
-                    except subprocess.TimeoutExpired:
-                        self.proc.kill()
-                        self.proc.wait()
-        finally:
-            for stream in (self.proc.stdin, self.proc.stdout):
-                if stream is not None:
-                    try:
-                        stream.close()
-                    except OSError:
-                        pass
-
-
 # ------------------------------------------------------------------------------------ parent
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
@@ -231,14 +181,15 @@ def measure(endpoint: str, namespace: str, daemon_pid: int, clients: int, batch:
             echo_endpoint: str | None = None, echo_pid: int | None = None, log=print,
             zenoh_config: str | None = None) -> dict[str, Any]:
     """Start the client processes, run every mode, verify counts with the daemon; returns the numbers."""
-    workers: list[Worker] = []
+    workers: list[WorkerProcess] = []
     curricula = ["tp-shared"] if shared else [f"tp-{i}" for i in range(clients)]
     try:
         for i in range(clients):
             config = {"endpoint": endpoint, "namespace": namespace, "curriculum": curricula[0 if shared else i],
                       "batch": batch, "teacher": teacher, "space": space, "seed": i if not shared else 0,
                       "echo_endpoint": echo_endpoint, "zenoh_config": zenoh_config}
-            workers.append(Worker(i, config, workdir / f"client-{i}.log"))
+            workers.append(WorkerProcess("perf.teacher_throughput", config, workdir / f"client-{i}.log",
+                                         f"client process {i}"))
         t0 = time.monotonic()
         for w in workers:
             w.read()  # {"ready": true}
@@ -292,7 +243,7 @@ def measure(endpoint: str, namespace: str, daemon_pid: int, clients: int, batch:
         return {"modes": per_mode, "counts_match": all(matches), "curricula": len(curricula)}
     finally:
         for w in workers:
-            w.stop()
+            w.stop(exit_line="exit")
 
 
 def main(argv: list[str] | None = None) -> int:
