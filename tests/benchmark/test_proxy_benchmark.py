@@ -41,6 +41,7 @@ def test_daemon_and_in_process_paths_give_identical_runs(tmp_path):
     assert (tmp_path / "proxy.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
+@pytest.mark.slow  # a statistical benchmark over many seeds: make test-slow
 def test_alp_gmm_clearly_beats_random_on_the_mostly_unfeasible_student():
     plan = build_plan(["mostly_unfeasible"], ["low"], [0, 1, 2], 3000, ["random", "alp_gmm"])
     runs = run_plan(plan, "in-process", workers=0, progress=False)

@@ -22,6 +22,7 @@ def run_script(*args: str) -> dict:
     return json.loads(out.stdout.strip().splitlines()[-1])  # the contract: one JSON object, last line
 
 
+@pytest.mark.slow  # about a minute of SPDL training twice: make test-slow
 def test_spdl_with_step_records_and_value_estimates_in_process_and_through_the_daemon():
     result = run_script("--teacher", "spdl", "--episodes", "120", "--daemon-episodes", "40",
                         "--paced-episode-ms", "1", "--warm-up-s", "0", "--hp", "n_offset=500", "--hp", "n_step=500",

@@ -80,7 +80,7 @@ class _Command(ServiceProcess):
         return self.cmd
 
 
-@pytest.mark.parametrize("service", ["daemon", "router"])
+@pytest.mark.parametrize("service", [pytest.param("daemon", marks=pytest.mark.slow), "router"])  # same path: open_session
 def test_a_service_listening_on_every_interface_logs_a_warning_at_start(tmp_path, namespace, service):
     port, log = free_tcp_port(), tmp_path / f"{service}.log"
     if service == "daemon":
