@@ -90,6 +90,13 @@ _ARBITER_FIELDS = (_AF.BODY_A_ID | _AF.BODY_B_ID | _AF.NORMAL | _AF.CONTACT_COUN
 # pivot undo each other, Gauss-Seidel creeps towards the slop, and Box2D spends its 60 iterations on
 # the last thousandth of a radian (measured on the old bipedal under random actions).
 LIMIT_TOLERANCE = 1e-3
+# Box2D's continuous collision (b2TimeOfImpact, b2World::SolveTOI): the TOI is found within a quarter
+# of the slop, bisection on the sweep
+TOI_TOLERANCE = 0.25 * LINEAR_SLOP
+TOI_ITERATIONS = 12
+TOI_BAUMGARTE = 0.75  # b2_toiBaugarte
+TOI_POSITION_ITERATIONS = 20
+TOI_VELOCITY_ITERATIONS = 8  # one body against its few contacts: converged long before Box2D's 180
 
 
 def _body_fields():
@@ -184,6 +191,11 @@ class Box2DStep:
         # spawn with joints open (``open_spawn``) the next one too.
         self.full_steps = 1
         self.impact_on_spawn = False
+        # Box2D's continuous collision at every step (``continuous``, see ``impacts``): off by default,
+        # ``build_walker`` turns it on for the bodies that reproduce the original's walkers
+        self.continuous = False
+        self.impacts = [False] * len(self.bodies)
+        self._any_impact = False
         self._margin = spec.contact_margin
         self.last_iterations = 0  # position iterations of the last step (0: no repair was needed)
         self._space_bias = None
@@ -197,6 +209,8 @@ class Box2DStep:
     def _bind(self) -> None:
         """(Re)read what the step needs of the bodies: handles, masses, the joints in island order."""
         self._start = [(0.0, 0.0, 0.0)] * len(self.bodies)  # (x, y, angle) of each cog at the step's start
+        self._solid = [[sh for sh in b.shapes if not sh.sensor] for b in self.bodies]
+        self.impacts = [False] * len(self.bodies)
         if _FIELDS is not None:
             ffi, lib, *_ = _FIELDS
             self._raw = [ffi.cast("double *", b._body) for b in self.bodies]
@@ -324,6 +338,9 @@ class Box2DStep:
     # ----- the step ---------------------------------------------------------------------------
     def begin(self, dt: float) -> None:
         """Before Chipmunk's step: note which limits are active, undo the coming integration."""
+        if self._any_impact:
+            self._any_impact = False
+            self.impacts = [False] * len(self.bodies)
         if _FIELDS is None:  # pragma: no cover - other pymunk versions
             start = []
             for body in self.bodies:
@@ -350,7 +367,14 @@ class Box2DStep:
             states[k] = -1 if angle <= lo else (1 if angle >= hi else 0)
 
     def end(self, dt: float) -> None:
-        """After Chipmunk's step: integrate positions with the new velocities, then repair."""
+        """After Chipmunk's step: integrate positions with the new velocities, repair, and (if
+        ``continuous``) stop the parts that this drove into the terrain at their time of impact."""
+        spawn = self.impact_on_spawn and self.full_steps > 0
+        self._end(dt)
+        if self.continuous and not spawn:
+            self._continuous(dt)
+
+    def _end(self, dt: float) -> None:
         if _FIELDS is None:  # pragma: no cover - other pymunk versions
             for body in self.bodies:
                 body.position += body.velocity * dt
@@ -389,6 +413,100 @@ class Box2DStep:
             self.solve_positions(POSITION_ITERATIONS)
         else:
             self.last_iterations = 0
+
+    # ----- Box2D's continuous collision --------------------------------------------------------
+    def _continuous(self, dt: float) -> None:
+        """Box2D's time of impact against the static terrain, for each part: a part whose core comes
+        within ``LINEAR_SLOP`` (+ a quarter of it) of the terrain at the end of the step, having been
+        farther at its start, goes back along its sweep to where it first came that close; its
+        contacts there begin (``impacts``), its velocity is solved against them alone (no
+        restitution, friction), their overlap is pushed out as Box2D's TOI position solver does, and
+        it moves on for the rest of the step. Its joints, left apart, are repaired by the next step,
+        which is Box2D's in full (Box2D's position solver over joints and contacts)."""
+        target = LINEAR_SLOP - self._margin  # a rounded shape's signed distance at Box2D's TOI target
+        trigger = target + TOI_TOLERANCE
+        space = None
+        for i, shapes in enumerate(self._solid):
+            if not shapes:
+                continue
+            if space is None:
+                space = self.bodies[0].space
+            if _deepest(space, shapes) >= trigger:
+                continue
+            body = self.bodies[i]
+            x0, y0, a0 = self._start[i]
+            alpha = sweep_to_impact(body, (x0, y0), a0, target, space, shapes, self._margin)
+            if alpha is None:
+                continue
+            self._impact(i, body, space, shapes, (1.0 - alpha) * dt)
+            self.impacts[i] = True
+            self._any_impact = True
+        if self._any_impact:
+            self.full_steps = max(self.full_steps, 1)
+            self._apply_biases()
+
+    def _impact(self, i: int, body: pymunk.Body, space, shapes, h: float) -> None:
+        """Box2D's TOI sub-step of one part at its time of impact (b2Island::SolveTOI)."""
+        points = []  # (r x, r y, normal x, normal y (terrain to part), separation, friction)
+        cog = body.local_to_world(body.center_of_gravity)
+        for shape in shapes:
+            for info in space.shape_query(shape):
+                if info.shape.body.body_type != pymunk.Body.STATIC:
+                    continue
+                cps = info.contact_point_set
+                nx, ny = -cps.normal.x, -cps.normal.y
+                mu = shape.friction * info.shape.friction
+                for pt in cps.points:
+                    points.append((pt.point_a.x - cog.x, pt.point_a.y - cog.y, nx, ny, pt.distance, mu))
+        im, ii = self.inv_mass[i], self.inv_inertia[i]
+        # the TOI position solve: Box2D's toiBaumgarte (0.75), until no point is deeper than 1.5 slop
+        dx = dy = da = 0.0
+        seps = [p[4] for p in points]
+        for _ in range(TOI_POSITION_ITERATIONS):
+            worst = 0.0
+            for k, (rx, ry, nx, ny, _, _) in enumerate(points):
+                sep = seps[k] + (dx - da * ry) * nx + (dy + da * rx) * ny
+                worst = min(worst, sep)
+                c = TOI_BAUMGARTE * (sep + LINEAR_SLOP)
+                if c < 0.0:
+                    c = max(c, -MAX_LINEAR_CORRECTION)
+                    rn = rx * ny - ry * nx
+                    impulse = -c / (im + ii * rn * rn)
+                    dx += im * impulse * nx
+                    dy += im * impulse * ny
+                    da += ii * rn * impulse
+            if worst >= -1.5 * LINEAR_SLOP:
+                break
+        # the velocity solve against these contacts alone (no warm start, restitution 0)
+        vx, vy = body.velocity
+        w = body.angular_velocity
+        acc = [[0.0, 0.0] for _ in points]  # normal, tangent impulses
+        for _ in range(TOI_VELOCITY_ITERATIONS):
+            for k, (rx, ry, nx, ny, _, mu) in enumerate(points):
+                tx, ty = ny, -nx
+                rt = rx * ty - ry * tx
+                vt = (vx - w * ry) * tx + (vy + w * rx) * ty
+                lam = -vt / (im + ii * rt * rt)
+                limit = mu * acc[k][0]
+                new = min(max(acc[k][1] + lam, -limit), limit)
+                lam, acc[k][1] = new - acc[k][1], new
+                vx += im * lam * tx
+                vy += im * lam * ty
+                w += ii * rt * lam
+                rn = rx * ny - ry * nx
+                vn = (vx - w * ry) * nx + (vy + w * rx) * ny
+                lam = -vn / (im + ii * rn * rn)
+                new = max(acc[k][0] + lam, 0.0)
+                lam, acc[k][0] = new - acc[k][0], new
+                vx += im * lam * nx
+                vy += im * lam * ny
+                w += ii * rn * lam
+        angle = body.angle + da + w * h
+        body.angle = angle
+        r = body.center_of_gravity.rotated(angle)
+        body.position = (cog.x + dx + vx * h - r.x, cog.y + dy + vy * h - r.y)
+        body.velocity = (vx, vy)
+        body.angular_velocity = w
 
     # ----- Box2D's position solver ------------------------------------------------------------
     def contacts(self) -> list[tuple]:
@@ -583,6 +701,57 @@ class Box2DStep:
         cy[ia] += ma * py
         ang[ia] += ja * (rx * py - ry * px)
         return ex * ex + ey * ey <= LINEAR_SLOP * LINEAR_SLOP
+
+
+def _deepest(space, shapes) -> float:
+    """The smallest signed distance (negative: overlap) of ``shapes`` to a static shape, inf if none."""
+    deepest = math.inf
+    for shape in shapes:
+        for info in space.shape_query(shape):
+            if info.shape.body.body_type == pymunk.Body.STATIC:
+                for point in info.contact_point_set.points:
+                    if point.distance < deepest:
+                        deepest = point.distance
+    return deepest
+
+
+def sweep_to_impact(body: pymunk.Body, cog0: tuple[float, float], angle0: float, target: float, space,
+                    shapes, margin: float, iterations: int = TOI_ITERATIONS) -> float | None:
+    """Box2D's time of impact of ``body`` swept straight from (``cog0``, ``angle0``) to where it is
+    now: the fraction of the sweep at which its rounded shapes first come within ``target`` (+ the
+    tolerance) of a static shape, with the body placed there; None (the body left where it is)
+    where Box2D finds no impact: none at the sweep's end, or the cores already overlapping at its
+    start (``margin`` is the shapes' rounding). An impact already at the start gives 0."""
+    c = body.local_to_world(body.center_of_gravity)
+    cog1, angle1, origin1 = (c.x, c.y), body.angle, body.position
+
+    def place(alpha: float) -> None:
+        angle = angle0 + alpha * (angle1 - angle0)
+        body.angle = angle
+        r = body.center_of_gravity.rotated(angle)
+        body.position = (cog0[0] + alpha * (cog1[0] - cog0[0]) - r.x,
+                         cog0[1] + alpha * (cog1[1] - cog0[1]) - r.y)
+
+    place(0.0)
+    d0 = _deepest(space, shapes)
+    if d0 <= -margin:  # cores overlap: Box2D gives up on continuous collision
+        body.angle, body.position = angle1, origin1
+        return None
+    if d0 < target + TOI_TOLERANCE:
+        return 0.0
+    lo, hi = 0.0, 1.0
+    for _ in range(iterations):
+        mid = 0.5 * (lo + hi)
+        place(mid)
+        d = _deepest(space, shapes)
+        if d < target - TOI_TOLERANCE:
+            hi = mid
+        elif d > target + TOI_TOLERANCE:
+            lo = mid
+        else:
+            return mid
+    place(lo)
+    return lo
 
 
 def time_of_impact(body: pymunk.Body, cog0: tuple[float, float], angle0: float, target: float,

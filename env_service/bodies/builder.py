@@ -107,10 +107,14 @@ class Walker:
         self.contacts = [0] * len(spec.parts)  # terrain-contact count per part
         self.touched = False  # a critical part has touched the terrain
         self.solver = Box2DStep(spec, bodies, list(pivots))
+        self._critical = [i for i, p in enumerate(spec.parts) if p.critical]
 
     @property
     def fallen(self) -> bool:
-        """A critical part has touched the terrain."""
+        """A critical part has touched the terrain (or hit it in the last step, ``Box2DStep.impacts``)."""
+        if not self.touched and self.solver._any_impact:
+            impacts = self.solver.impacts
+            self.touched = any(impacts[i] for i in self._critical)
         return self.touched
 
     @fallen.setter
@@ -152,6 +156,8 @@ class Walker:
     def joint_observation(self) -> list[float]:
         out: list[float] = []
         contacts = self.contacts
+        if self.solver._any_impact:  # a contact begun at a time of impact in the last step
+            contacts = [c + 1 if hit else c for c, hit in zip(contacts, self.solver.impacts)]
         if _cp is not None:
             angle, spin = _cp.cpBodyGetAngle, _cp.cpBodyGetAngularVelocity
             for (ha, hb), speed, off, ci in zip(
@@ -246,6 +252,7 @@ def build_walker(space: pymunk.Space, spec: BodySpec, x: float, ground_y: float,
 
     walker = Walker(spec, bodies, motors, motor_bodies, pivots)
     walker.solver.open_spawn = any(p.spawn_pose is not None for p in spec.parts)
+    walker.solver.continuous = spec.kind == "walker" and margin > 0.0
     _track_contacts(space, spec, walker)
     return walker
 
