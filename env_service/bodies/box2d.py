@@ -191,8 +191,8 @@ class Box2DStep:
         # spawn with joints open (``open_spawn``) the next one too.
         self.full_steps = 1
         self.impact_on_spawn = False
-        # Box2D's continuous collision at every step (``continuous``, see ``impacts``): off by default,
-        # ``build_walker`` turns it on for the bodies that reproduce the original's walkers
+        # Box2D's continuous collision at every step (``_continuous``, ``impacts``): off by default, too
+        # slow as written (issue 23, item 5: see builder.build_walker)
         self.continuous = False
         self.impacts = [False] * len(self.bodies)
         self._any_impact = False

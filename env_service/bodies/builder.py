@@ -252,7 +252,8 @@ def build_walker(space: pymunk.Space, spec: BodySpec, x: float, ground_y: float,
 
     walker = Walker(spec, bodies, motors, motor_bodies, pivots)
     walker.solver.open_spawn = any(p.spawn_pose is not None for p in spec.parts)
-    walker.solver.continuous = spec.kind == "walker" and margin > 0.0
+    # Box2D's continuous collision (Box2DStep.continuous) stays off: it brings Stump Tracks' foot
+    # contact towards the original's but costs 55-64 % of the step as written (issue 23, item 5)
     _track_contacts(space, spec, walker)
     return walker
 

@@ -263,3 +263,38 @@ def test_contact_margin_keeps_bare_polygon_mass_and_inertia():
         assert body.moment == bare.bodies[name].moment
     # the original's hull: 976 px^2 at density 5
     assert with_margin.bodies["hull"].mass == pytest.approx(5 * 976 / 900)
+
+
+def test_continuous_collision_stops_feet_at_their_time_of_impact_and_reports_the_contact():
+    """Box2DStep.continuous (off by default, issue 23 item 5): a foot driven into the ground within a
+    step is sent back to Box2D's TOI target, its contact is reported in that step, and the run stays
+    deterministic."""
+    import numpy as np
+
+    from env_service.bodies.box2d import LINEAR_SLOP, TOI_TOLERANCE, _deepest
+    from env_service.stump_tracks import StumpTracksEnv
+
+    def run():
+        env = StumpTracksEnv()
+        env.reset(seed=3)
+        env.walker.solver.continuous = True
+        rng = np.random.default_rng([3, 7])
+        feet = [i for i, p in enumerate(env.body_spec.parts) if p.contact_sensor]
+        flags, hits = [], 0
+        for _ in range(60):
+            obs, _, term, _, _ = env.step(rng.uniform(-1, 1, 4))
+            solver = env.walker.solver
+            for k, i in enumerate(feet):
+                if solver.impacts[i]:
+                    hits += 1
+                    assert obs[8 + 5 * k] == 1.0  # the foot's contact flag in the same step
+                    depth = _deepest(env.space, solver._solid[i])
+                    assert depth > LINEAR_SLOP - env.body_spec.contact_margin - 2 * TOI_TOLERANCE
+            flags.append(obs.tobytes())
+            if term:
+                break
+        return hits, flags
+
+    hits, flags = run()
+    assert hits > 0
+    assert run() == (hits, flags)
