@@ -45,6 +45,11 @@ repair moves limbs by up to half a metre, and Box2D stops those that it drives i
 where their core polygons come within ``LINEAR_SLOP`` of it (Stump Tracks' old bipedal, whose
 shins then land and fold in the next step, which is Box2D's in full too; the amphibian, created
 with its feet in the ground's skin, whose shins Box2D sends back to where they were created).
+Box2D's continuous collision at every step (``continuous``, ``_continuous``: a part driven into
+the terrain within a step stops at its time of impact, its contact begins in that step) is written
+but off: measured on Stump Tracks it brings the foot contact, falls and lengths to the original's
+but costs about half the step and changes the scripted gait (issue 23, item 5; the figures are at
+``IMPACT_CONTACTS``).
 A climber's grasp sensors are bodies of their own joined to its hands (``add_attached``: a revolute
 joint in the position solver) and its grasps revolute joints to the world (``add_pin``); while a
 hand holds, lets go or touches the terrain (``holding``), every step runs the position solver over
@@ -93,10 +98,20 @@ LIMIT_TOLERANCE = 1e-3
 # Box2D's continuous collision (b2TimeOfImpact, b2World::SolveTOI): the TOI is found within a quarter
 # of the slop, bisection on the sweep
 TOI_TOLERANCE = 0.25 * LINEAR_SLOP
-TOI_ITERATIONS = 12
+TOI_ITERATIONS = 8
 TOI_BAUMGARTE = 0.75  # b2_toiBaugarte
 TOI_POSITION_ITERATIONS = 20
 TOI_VELOCITY_ITERATIONS = 8  # one body against its few contacts: converged long before Box2D's 180
+# The step after an impact: Box2D's position solver over joints and contacts, at most this many
+# iterations (Stump Tracks, 4 x 50 random-action episodes, foot contact left / right: 60 gave
+# 0.479 / 0.455, 8 gave 0.490 / 0.477, 4 gave 0.497 / 0.470; the original 0.476 / 0.486)
+IMPACT_ITERATIONS = 8
+# ... over the joints only: with the contacts too (as Box2D's solver has them at every step, which
+# ours does not), the random-action figures agree (p > 0.3) but the scripted gait on flat Stump
+# Tracks finishes 0 of 12 seeds (mean x 28 m; the original 5 of 12, 67 m); over the joints, 2 of 12
+# (54 m), falls and lengths as the original's, the left foot's contact 0.519 (p 0.01)
+IMPACT_CONTACTS = False
+TERRAIN_REACH = 0.5  # metres: the pass looks for terrain this far round a part, again when it moved half
 
 
 def _body_fields():
@@ -195,7 +210,10 @@ class Box2DStep:
         # slow as written (issue 23, item 5: see builder.build_walker)
         self.continuous = False
         self.impacts = [False] * len(self.bodies)
+        self.toi_parts: list[int] | None = None  # the parts the pass looks at (None: all)
         self._any_impact = False
+        self._after_impact = False  # the step after an impact repairs the joints it left apart
+        self._near: dict[int, tuple] = {}  # part -> (x, y, the terrain near it there)
         self._margin = spec.contact_margin
         self.last_iterations = 0  # position iterations of the last step (0: no repair was needed)
         self._space_bias = None
@@ -297,7 +315,7 @@ class Box2DStep:
     def _apply_biases(self) -> None:
         """Chipmunk's corrections on or off: off (Box2D's position solver repairs) in the first steps,
         in water for the pivots (``exact``) and while ``holding``; on otherwise."""
-        full = self.full_steps > 0 or self._holding
+        full = self.full_steps > 0 or self._holding or self._after_impact
         bias = NO_BIAS if full or self._exact else PIVOT_ERROR_BIAS
         if bias != self._pivot_bias:
             self._pivot_bias = bias
@@ -386,6 +404,11 @@ class Box2DStep:
                 update(handle, dt)
             a = _FIELDS[4]
             angles = [raw[a] for raw in self._raw]
+        if self._after_impact:
+            self._after_impact = False
+            self.solve_positions(IMPACT_ITERATIONS, with_contacts=IMPACT_CONTACTS)
+            self._apply_biases()
+            return
         if self.full_steps:
             self.full_steps -= 1
             self.solve_positions(with_contacts=True)
@@ -416,48 +439,45 @@ class Box2DStep:
 
     # ----- Box2D's continuous collision --------------------------------------------------------
     def _continuous(self, dt: float) -> None:
-        """Box2D's time of impact against the static terrain, for each part: a part whose core comes
-        within ``LINEAR_SLOP`` (+ a quarter of it) of the terrain at the end of the step, having been
-        farther at its start, goes back along its sweep to where it first came that close; its
-        contacts there begin (``impacts``), its velocity is solved against them alone (no
-        restitution, friction), their overlap is pushed out as Box2D's TOI position solver does, and
-        it moves on for the rest of the step. Its joints, left apart, are repaired by the next step,
-        which is Box2D's in full (Box2D's position solver over joints and contacts)."""
+        """Box2D's time of impact against the static terrain, for each part in ``toi_parts``: a part
+        whose core comes within ``LINEAR_SLOP`` (+ a quarter of it) of the terrain at the end of the
+        step goes back along its sweep to where it first came that close; its contacts there begin
+        (``impacts``), its velocity is solved against them alone (no restitution, friction), their
+        overlap is pushed out as Box2D's TOI position solver does, and it moves on for the rest of
+        the step. Its joints, left apart, are repaired by the next step's position solver over
+        joints (``IMPACT_ITERATIONS``, ``IMPACT_CONTACTS``)."""
         target = LINEAR_SLOP - self._margin  # a rounded shape's signed distance at Box2D's TOI target
         trigger = target + TOI_TOLERANCE
-        space = None
-        for i, shapes in enumerate(self._solid):
+        solid = self._solid
+        for i in range(len(solid)) if self.toi_parts is None else self.toi_parts:
+            shapes = solid[i]
             if not shapes:
                 continue
-            if space is None:
-                space = self.bodies[0].space
-            if _deepest(space, shapes) >= trigger:
-                continue
             body = self.bodies[i]
+            # the terrain near the part, found again once it has moved TERRAIN_REACH / 2 away
+            x, y = body.position
+            cached = self._near.get(i)
+            if cached is None or abs(x - cached[0]) > 0.5 * TERRAIN_REACH or abs(y - cached[1]) > 0.5 * TERRAIN_REACH:
+                cached = self._near[i] = (x, y, _terrain_near(shapes, TERRAIN_REACH))
+            terrain = cached[2]
+            if not terrain or _deepest(shapes, terrain) >= trigger:
+                continue
             x0, y0, a0 = self._start[i]
-            alpha = sweep_to_impact(body, (x0, y0), a0, target, space, shapes, self._margin)
+            alpha = sweep_to_impact(body, (x0, y0), a0, target, lambda: _deepest(shapes, terrain), self._margin)
             if alpha is None:
                 continue
-            self._impact(i, body, space, shapes, (1.0 - alpha) * dt)
+            self._impact(i, body, shapes, terrain, (1.0 - alpha) * dt)
             self.impacts[i] = True
             self._any_impact = True
         if self._any_impact:
-            self.full_steps = max(self.full_steps, 1)
+            self._after_impact = True
             self._apply_biases()
 
-    def _impact(self, i: int, body: pymunk.Body, space, shapes, h: float) -> None:
+    def _impact(self, i: int, body: pymunk.Body, shapes, terrain, h: float) -> None:
         """Box2D's TOI sub-step of one part at its time of impact (b2Island::SolveTOI)."""
-        points = []  # (r x, r y, normal x, normal y (terrain to part), separation, friction)
         cog = body.local_to_world(body.center_of_gravity)
-        for shape in shapes:
-            for info in space.shape_query(shape):
-                if info.shape.body.body_type != pymunk.Body.STATIC:
-                    continue
-                cps = info.contact_point_set
-                nx, ny = -cps.normal.x, -cps.normal.y
-                mu = shape.friction * info.shape.friction
-                for pt in cps.points:
-                    points.append((pt.point_a.x - cog.x, pt.point_a.y - cog.y, nx, ny, pt.distance, mu))
+        # (r x, r y, normal x, normal y (terrain to part), separation, friction)
+        points = [(ax - cog.x, ay - cog.y, nx, ny, d, mu) for ax, ay, nx, ny, d, mu in _contact_points(shapes, terrain)]
         im, ii = self.inv_mass[i], self.inv_inertia[i]
         # the TOI position solve: Box2D's toiBaumgarte (0.75), until no point is deeper than 1.5 slop
         dx = dy = da = 0.0
@@ -703,25 +723,75 @@ class Box2DStep:
         return ex * ex + ey * ey <= LINEAR_SLOP * LINEAR_SLOP
 
 
-def _deepest(space, shapes) -> float:
-    """The smallest signed distance (negative: overlap) of ``shapes`` to a static shape, inf if none."""
-    deepest = math.inf
+def _terrain_near(shapes, reach: float = 0.0) -> list:
+    """The static, solid shapes whose bounding boxes come within ``reach`` of those of ``shapes``
+    (updated to their bodies' poses), that the shapes collide with."""
+    near = []
     for shape in shapes:
-        for info in space.shape_query(shape):
-            if info.shape.body.body_type == pymunk.Body.STATIC:
-                for point in info.contact_point_set.points:
-                    if point.distance < deepest:
-                        deepest = point.distance
-    return deepest
+        bb = shape.cache_bb()
+        bb = pymunk.BB(bb.left - reach, bb.bottom - reach, bb.right + reach, bb.top + reach)
+        for other in shape.space.bb_query(bb, shape.filter):
+            if other.body.body_type == pymunk.Body.STATIC and not other.sensor and other not in near:
+                near.append(other)
+    return near
 
 
-def sweep_to_impact(body: pymunk.Body, cog0: tuple[float, float], angle0: float, target: float, space,
-                    shapes, margin: float, iterations: int = TOI_ITERATIONS) -> float | None:
+if _FIELDS is not None:
+    _cache_bb, _collide = _FIELDS[1].cpShapeCacheBB, _FIELDS[1].cpShapesCollide
+
+    def _deepest(shapes, terrain) -> float:
+        """The smallest signed distance (negative: overlap) of ``shapes`` (at their bodies' poses) to
+        the ``terrain`` shapes, inf if none touches (Chipmunk's own collision, one C call a pair;
+        polygons only: Chipmunk 7.4 flips the sign of a polygon against a segment)."""
+        deepest = math.inf
+        for shape in shapes:
+            handle = shape._shape
+            _cache_bb(handle)
+            for other in terrain:
+                found = _collide(handle, other._shape)
+                for k in range(found.count):
+                    d = found.points[k].distance
+                    if d < deepest:
+                        deepest = d
+        return deepest
+
+    def _contact_points(shapes, terrain) -> list[tuple]:
+        """(point on the part x, y, normal from the terrain to the part x, y, distance, friction)."""
+        out = []
+        for shape in shapes:
+            handle = shape._shape
+            _cache_bb(handle)
+            for other in terrain:
+                found = _collide(handle, other._shape)
+                mu = shape.friction * other.friction
+                for k in range(found.count):
+                    pt = found.points[k]
+                    out.append((pt.pointA.x, pt.pointA.y, -found.normal.x, -found.normal.y, pt.distance, mu))
+        return out
+else:  # pragma: no cover - other pymunk versions: the public API
+    def _deepest(shapes, terrain) -> float:
+        return min((p[4] for p in _contact_points(shapes, terrain)), default=math.inf)
+
+    def _contact_points(shapes, terrain) -> list[tuple]:
+        out = []
+        for shape in shapes:
+            shape.cache_bb()
+            for other in terrain:
+                cps = shape.shapes_collide(other)
+                for pt in cps.points:
+                    out.append((pt.point_a.x, pt.point_a.y, -cps.normal.x, -cps.normal.y, pt.distance,
+                                shape.friction * other.friction))
+        return out
+
+
+def sweep_to_impact(body: pymunk.Body, cog0: tuple[float, float], angle0: float, target: float,
+                    deepest, margin: float, iterations: int = TOI_ITERATIONS) -> float | None:
     """Box2D's time of impact of ``body`` swept straight from (``cog0``, ``angle0``) to where it is
     now: the fraction of the sweep at which its rounded shapes first come within ``target`` (+ the
-    tolerance) of a static shape, with the body placed there; None (the body left where it is)
-    where Box2D finds no impact: none at the sweep's end, or the cores already overlapping at its
-    start (``margin`` is the shapes' rounding). An impact already at the start gives 0."""
+    tolerance) of the terrain (``deepest()``: their smallest signed distance to it), with the body
+    placed there; None (the body left where it is) where Box2D finds no impact: the cores already
+    overlapping at the sweep's start (``margin`` is the shapes' rounding). An impact already at the
+    start gives 0."""
     c = body.local_to_world(body.center_of_gravity)
     cog1, angle1, origin1 = (c.x, c.y), body.angle, body.position
 
@@ -733,7 +803,7 @@ def sweep_to_impact(body: pymunk.Body, cog0: tuple[float, float], angle0: float,
                          cog0[1] + alpha * (cog1[1] - cog0[1]) - r.y)
 
     place(0.0)
-    d0 = _deepest(space, shapes)
+    d0 = deepest()
     if d0 <= -margin:  # cores overlap: Box2D gives up on continuous collision
         body.angle, body.position = angle1, origin1
         return None
@@ -743,7 +813,7 @@ def sweep_to_impact(body: pymunk.Body, cog0: tuple[float, float], angle0: float,
     for _ in range(iterations):
         mid = 0.5 * (lo + hi)
         place(mid)
-        d = _deepest(space, shapes)
+        d = deepest()
         if d < target - TOI_TOLERANCE:
             hi = mid
         elif d > target + TOI_TOLERANCE:

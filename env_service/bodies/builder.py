@@ -252,8 +252,10 @@ def build_walker(space: pymunk.Space, spec: BodySpec, x: float, ground_y: float,
 
     walker = Walker(spec, bodies, motors, motor_bodies, pivots)
     walker.solver.open_spawn = any(p.spawn_pose is not None for p in spec.parts)
-    # Box2D's continuous collision (Box2DStep.continuous) stays off: it brings Stump Tracks' foot
-    # contact towards the original's but costs 55-64 % of the step as written (issue 23, item 5)
+    # Box2D's continuous collision (box2d.py, Box2DStep._continuous), on the parts whose contacts
+    # are observed or end the episode; off: it halves Stump Tracks' steps/s (issue 23, item 5)
+    walker.solver.continuous = False
+    walker.solver.toi_parts = [i for i, p in enumerate(spec.parts) if p.contact_sensor or p.critical]
     _track_contacts(space, spec, walker)
     return walker
 

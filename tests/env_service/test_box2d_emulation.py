@@ -271,7 +271,7 @@ def test_continuous_collision_stops_feet_at_their_time_of_impact_and_reports_the
     deterministic."""
     import numpy as np
 
-    from env_service.bodies.box2d import LINEAR_SLOP, TOI_TOLERANCE, _deepest
+    from env_service.bodies.box2d import LINEAR_SLOP, TOI_TOLERANCE, _deepest, _terrain_near
     from env_service.stump_tracks import StumpTracksEnv
 
     def run():
@@ -288,7 +288,7 @@ def test_continuous_collision_stops_feet_at_their_time_of_impact_and_reports_the
                 if solver.impacts[i]:
                     hits += 1
                     assert obs[8 + 5 * k] == 1.0  # the foot's contact flag in the same step
-                    depth = _deepest(env.space, solver._solid[i])
+                    depth = _deepest(solver._solid[i], _terrain_near(solver._solid[i]))
                     assert depth > LINEAR_SLOP - env.body_spec.contact_margin - 2 * TOI_TOLERANCE
             flags.append(obs.tobytes())
             if term:
