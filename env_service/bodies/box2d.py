@@ -106,11 +106,14 @@ TOI_VELOCITY_ITERATIONS = 8  # one body against its few contacts: converged long
 # iterations (Stump Tracks, 4 x 50 random-action episodes, foot contact left / right: 60 gave
 # 0.479 / 0.455, 8 gave 0.490 / 0.477, 4 gave 0.497 / 0.470; the original 0.476 / 0.486)
 IMPACT_ITERATIONS = 8
-# ... over the joints only: with the contacts too (as Box2D's solver has them at every step, which
-# ours does not), the random-action figures agree (p > 0.3) but the scripted gait on flat Stump
-# Tracks finishes 0 of 12 seeds (mean x 28 m; the original 5 of 12, 67 m); over the joints, 2 of 12
-# (54 m), falls and lengths as the original's, the left foot's contact 0.519 (p 0.01)
-IMPACT_CONTACTS = False
+# ... over the joints and the contacts found at that step's start, as Box2D's solver has them (ours
+# otherwise does not). Stump Tracks, 4 x 50 random-action episodes, against the original: foot
+# contact 0.490 / 0.477 (p 0.36 / 0.56), falls 0.74 (p 0.73), length 579 (p 0.65); with the legs'
+# action streams swapped 0.477 / 0.499 (p 0.95 / 0.63), 0.735 (p 1.0), 590 (p 0.92). But the
+# scripted gait on flat Stump Tracks then finishes 0 of 12 seeds (mean x 28 m; the original 5 of
+# 12, 67 m). Over the joints only (False): the gait 2 of 12 (54 m), contact 0.519 / 0.467 (p 0.01
+# / 0.25), swapped 0.476 / 0.522 (p 0.99 / 0.07).
+IMPACT_CONTACTS = True
 TERRAIN_REACH = 0.5  # metres: the pass looks for terrain this far round a part, again when it moved half
 
 
