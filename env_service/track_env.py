@@ -35,11 +35,14 @@ class TrackEnv(gym.Env):
     finish_x: float
     _action_costs: list[float]
 
-    def __init__(self, render_mode: str | None, max_episode_steps: int = MAX_EPISODE_STEPS):
+    def __init__(self, render_mode: str | None, max_episode_steps: int = MAX_EPISODE_STEPS,
+                 continuous_collision: bool = True):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None")
         self.render_mode = render_mode
         self.max_episode_steps = int(max_episode_steps)
+        # Box2D's continuous collision for walkers (bodies/box2d.py): off trades fidelity for speed
+        self.continuous_collision = bool(continuous_collision)
         self.space = None  # the episode's pymunk Space, built at reset
         self.walker = None
         self.steps = 0

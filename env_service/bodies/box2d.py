@@ -45,11 +45,13 @@ repair moves limbs by up to half a metre, and Box2D stops those that it drives i
 where their core polygons come within ``LINEAR_SLOP`` of it (Stump Tracks' old bipedal, whose
 shins then land and fold in the next step, which is Box2D's in full too; the amphibian, created
 with its feet in the ground's skin, whose shins Box2D sends back to where they were created).
-Box2D's continuous collision at every step (``continuous``, ``_continuous``: a part driven into
-the terrain within a step stops at its time of impact, its contact begins in that step) is written
-but off: measured on Stump Tracks it brings the foot contact, falls and lengths to the original's
-but costs about half the step and changes the scripted gait (issue 23, item 5; the figures are at
-``IMPACT_CONTACTS``).
+Box2D's continuous collision runs at every step for walkers (``continuous``, set by
+``build_walker``; ``_continuous``): a foot or hull driven into the terrain within a step stops at its
+time of impact and its contact begins in that step, as Box2D's time of impact (TOI) does. Without it
+a landing foot sinks a median 3 cm into the ground's skin and its contact is seen a step late: Stump
+Tracks' walker reported foot contact on 0.886 of the steps' two feet against the original's 0.961,
+and the original with its continuous collision switched off gives what ours gave (issue 23, item 5).
+It costs Python work at every step (about a third of a dry step's time under random actions).
 A climber's grasp sensors are bodies of their own joined to its hands (``add_attached``: a revolute
 joint in the position solver) and its grasps revolute joints to the world (``add_pin``); while a
 hand holds, lets go or touches the terrain (``holding``), every step runs the position solver over
@@ -96,23 +98,19 @@ _ARBITER_FIELDS = (_AF.BODY_A_ID | _AF.BODY_B_ID | _AF.NORMAL | _AF.CONTACT_COUN
 # the last thousandth of a radian (measured on the old bipedal under random actions).
 LIMIT_TOLERANCE = 1e-3
 # Box2D's continuous collision (b2TimeOfImpact, b2World::SolveTOI): the TOI is found within a quarter
-# of the slop, bisection on the sweep
+# of the slop, by secant and bisection steps in turn on the sweep, as Box2D's root finder does
 TOI_TOLERANCE = 0.25 * LINEAR_SLOP
 TOI_ITERATIONS = 8
 TOI_BAUMGARTE = 0.75  # b2_toiBaugarte
 TOI_POSITION_ITERATIONS = 20
 TOI_VELOCITY_ITERATIONS = 8  # one body against its few contacts: converged long before Box2D's 180
 # The step after an impact: Box2D's position solver over joints and contacts, at most this many
-# iterations (Stump Tracks, 4 x 50 random-action episodes, foot contact left / right: 60 gave
-# 0.479 / 0.455, 8 gave 0.490 / 0.477, 4 gave 0.497 / 0.470; the original 0.476 / 0.486)
+# iterations. Stump Tracks, 4 x 50 random-action episodes, foot contact left / right (the original
+# 0.476 / 0.486): 60 gave 0.478 / 0.455, 8 gave 0.492 / 0.470, 4 gave 0.497 / 0.470. Without that
+# repair (Chipmunk's bias closes the joints): 0.472 / 0.444, total p 0.008 against the original.
 IMPACT_ITERATIONS = 8
 # ... over the joints and the contacts found at that step's start, as Box2D's solver has them (ours
-# otherwise does not). Stump Tracks, 4 x 50 random-action episodes, against the original: foot
-# contact 0.490 / 0.477 (p 0.36 / 0.56), falls 0.74 (p 0.73), length 579 (p 0.65); with the legs'
-# action streams swapped 0.477 / 0.499 (p 0.95 / 0.63), 0.735 (p 1.0), 590 (p 0.92). But the
-# scripted gait on flat Stump Tracks then finishes 0 of 12 seeds (mean x 28 m; the original 5 of
-# 12, 67 m). Over the joints only (False): the gait 2 of 12 (54 m), contact 0.519 / 0.467 (p 0.01
-# / 0.25), swapped 0.476 / 0.522 (p 0.99 / 0.07).
+# otherwise does not). Over the joints only (False): contact 0.519 / 0.467 (left p 0.01).
 IMPACT_CONTACTS = True
 TERRAIN_REACH = 0.5  # metres: the pass looks for terrain this far round a part, again when it moved half
 
@@ -209,8 +207,8 @@ class Box2DStep:
         # spawn with joints open (``open_spawn``) the next one too.
         self.full_steps = 1
         self.impact_on_spawn = False
-        # Box2D's continuous collision at every step (``_continuous``, ``impacts``): off by default, too
-        # slow as written (issue 23, item 5: see builder.build_walker)
+        # Box2D's continuous collision at every step (``_continuous``, ``impacts``): on for walkers
+        # (builder.build_walker)
         self.continuous = False
         self.impacts = [False] * len(self.bodies)
         self.toi_parts: list[int] | None = None  # the parts the pass looks at (None: all)
@@ -444,55 +442,92 @@ class Box2DStep:
     def _continuous(self, dt: float) -> None:
         """Box2D's time of impact against the static terrain, for each part in ``toi_parts``: a part
         whose core comes within ``LINEAR_SLOP`` (+ a quarter of it) of the terrain at the end of the
-        step goes back along its sweep to where it first came that close; its contacts there begin
-        (``impacts``), its velocity is solved against them alone (no restitution, friction), their
-        overlap is pushed out as Box2D's TOI position solver does, and it moves on for the rest of
-        the step. Its joints, left apart, are repaired by the next step's position solver over
-        joints (``IMPACT_ITERATIONS``, ``IMPACT_CONTACTS``)."""
+        step goes back along its sweep to where it first came that close (``_sweep``); its contacts
+        there begin (``impacts``), its velocity is solved against them alone (no restitution,
+        friction), their overlap is pushed out as Box2D's TOI position solver does, and it moves on
+        for the rest of the step (``_impact``). Its joints, left apart, are repaired by the next
+        step's position solver (``IMPACT_ITERATIONS``, ``IMPACT_CONTACTS``)."""
         target = LINEAR_SLOP - self._margin  # a rounded shape's signed distance at Box2D's TOI target
         trigger = target + TOI_TOLERANCE
-        solid = self._solid
+        solid, near, reach = self._solid, self._near, 0.5 * TERRAIN_REACH
         for i in range(len(solid)) if self.toi_parts is None else self.toi_parts:
             shapes = solid[i]
             if not shapes:
                 continue
-            body = self.bodies[i]
+            x, y, angle = self._pose(i)
             # the terrain near the part, found again once it has moved TERRAIN_REACH / 2 away
-            x, y = body.position
-            cached = self._near.get(i)
-            if cached is None or abs(x - cached[0]) > 0.5 * TERRAIN_REACH or abs(y - cached[1]) > 0.5 * TERRAIN_REACH:
-                cached = self._near[i] = (x, y, _terrain_near(shapes, TERRAIN_REACH))
+            cached = near.get(i)
+            if cached is None or abs(x - cached[0]) > reach or abs(y - cached[1]) > reach:
+                cached = near[i] = (x, y, _terrain_near(shapes, TERRAIN_REACH))
             terrain = cached[2]
-            if not terrain or _deepest(shapes, terrain) >= trigger:
+            if not terrain:
                 continue
-            x0, y0, a0 = self._start[i]
-            alpha = sweep_to_impact(body, (x0, y0), a0, target, lambda: _deepest(shapes, terrain), self._margin)
+            deepest = _deepest(shapes, terrain)
+            if deepest >= trigger:
+                continue
+            alpha = self._sweep(i, (x, y, angle), deepest, target, shapes, terrain)
             if alpha is None:
                 continue
-            self._impact(i, body, shapes, terrain, (1.0 - alpha) * dt)
+            self._impact(i, shapes, terrain, (1.0 - alpha) * dt)
             self.impacts[i] = True
             self._any_impact = True
         if self._any_impact:
             self._after_impact = True
             self._apply_biases()
 
-    def _impact(self, i: int, body: pymunk.Body, shapes, terrain, h: float) -> None:
-        """Box2D's TOI sub-step of one part at its time of impact (b2Island::SolveTOI)."""
-        cog = body.local_to_world(body.center_of_gravity)
+    def _sweep(self, i: int, end: tuple[float, float, float], d_end: float, target: float, shapes,
+               terrain) -> float | None:
+        """b2TimeOfImpact for part ``i`` swept straight from its pose at the step's start to ``end``
+        (cog x, y, angle), where its smallest signed distance to the ``terrain`` is ``d_end``: the
+        fraction of the sweep at which it first comes within ``target`` (+- ``TOI_TOLERANCE``) of the
+        terrain, with the part placed there; None (the part left at ``end``) where Box2D finds no
+        impact, the cores already overlapping at the start. An impact already at the start gives 0.
+        The root is found as Box2D's finder does, secant and bisection steps in turn."""
+        x0, y0, a0 = self._start[i]
+        x1, y1, a1 = end
+        place = self._set_pose
+        place(i, x0, y0, a0)
+        d0 = _deepest(shapes, terrain)
+        if d0 <= -self._margin:  # cores overlap: Box2D gives up on continuous collision
+            place(i, x1, y1, a1)
+            return None
+        if d0 < target + TOI_TOLERANCE:
+            return 0.0
+        lo, d_lo, hi, d_hi = 0.0, d0, 1.0, d_end
+        for k in range(TOI_ITERATIONS):
+            if k % 2 == 0 and d_lo != math.inf:  # no contact at lo: nothing to interpolate
+                t = lo + (target - d_lo) * (hi - lo) / (d_hi - d_lo)
+            else:
+                t = 0.5 * (lo + hi)
+            place(i, x0 + t * (x1 - x0), y0 + t * (y1 - y0), a0 + t * (a1 - a0))
+            d = _deepest(shapes, terrain)
+            if d < target - TOI_TOLERANCE:
+                hi, d_hi = t, d
+            elif d > target + TOI_TOLERANCE:
+                lo, d_lo = t, d
+            else:
+                return t
+        place(i, x0 + lo * (x1 - x0), y0 + lo * (y1 - y0), a0 + lo * (a1 - a0))
+        return lo
+
+    def _impact(self, i: int, shapes, terrain, h: float) -> None:
+        """Box2D's TOI sub-step of part ``i`` at its time of impact (b2Island::SolveTOI)."""
+        cx, cy, angle = self._pose(i)
         # (r x, r y, normal x, normal y (terrain to part), separation, friction)
-        points = [(ax - cog.x, ay - cog.y, nx, ny, d, mu) for ax, ay, nx, ny, d, mu in _contact_points(shapes, terrain)]
+        points = [(ax - cx, ay - cy, nx, ny, d, mu) for ax, ay, nx, ny, d, mu in _contact_points(shapes, terrain)]
         im, ii = self.inv_mass[i], self.inv_inertia[i]
         # the TOI position solve: Box2D's toiBaumgarte (0.75), until no point is deeper than 1.5 slop
         dx = dy = da = 0.0
-        seps = [p[4] for p in points]
         for _ in range(TOI_POSITION_ITERATIONS):
             worst = 0.0
-            for k, (rx, ry, nx, ny, _, _) in enumerate(points):
-                sep = seps[k] + (dx - da * ry) * nx + (dy + da * rx) * ny
-                worst = min(worst, sep)
+            for rx, ry, nx, ny, sep0, _ in points:
+                sep = sep0 + (dx - da * ry) * nx + (dy + da * rx) * ny
+                if sep < worst:
+                    worst = sep
                 c = TOI_BAUMGARTE * (sep + LINEAR_SLOP)
                 if c < 0.0:
-                    c = max(c, -MAX_LINEAR_CORRECTION)
+                    if c < -MAX_LINEAR_CORRECTION:
+                        c = -MAX_LINEAR_CORRECTION
                     rn = rx * ny - ry * nx
                     impulse = -c / (im + ii * rn * rn)
                     dx += im * impulse * nx
@@ -500,36 +535,76 @@ class Box2DStep:
                     da += ii * rn * impulse
             if worst >= -1.5 * LINEAR_SLOP:
                 break
-        # the velocity solve against these contacts alone (no warm start, restitution 0)
-        vx, vy = body.velocity
-        w = body.angular_velocity
-        acc = [[0.0, 0.0] for _ in points]  # normal, tangent impulses
+        # the velocity solve against these contacts alone (no warm start, restitution 0), friction
+        # first, as Box2D's solver does
+        vx, vy, w = self._velocity(i)
+        normal = [0.0] * len(points)
+        tangent = [0.0] * len(points)
         for _ in range(TOI_VELOCITY_ITERATIONS):
             for k, (rx, ry, nx, ny, _, mu) in enumerate(points):
                 tx, ty = ny, -nx
                 rt = rx * ty - ry * tx
                 vt = (vx - w * ry) * tx + (vy + w * rx) * ty
-                lam = -vt / (im + ii * rt * rt)
-                limit = mu * acc[k][0]
-                new = min(max(acc[k][1] + lam, -limit), limit)
-                lam, acc[k][1] = new - acc[k][1], new
+                limit = mu * normal[k]
+                new = tangent[k] - vt / (im + ii * rt * rt)
+                new = -limit if new < -limit else (limit if new > limit else new)
+                lam, tangent[k] = new - tangent[k], new
                 vx += im * lam * tx
                 vy += im * lam * ty
                 w += ii * rt * lam
                 rn = rx * ny - ry * nx
                 vn = (vx - w * ry) * nx + (vy + w * rx) * ny
-                lam = -vn / (im + ii * rn * rn)
-                new = max(acc[k][0] + lam, 0.0)
-                lam, acc[k][0] = new - acc[k][0], new
+                new = normal[k] - vn / (im + ii * rn * rn)
+                if new < 0.0:
+                    new = 0.0
+                lam, normal[k] = new - normal[k], new
                 vx += im * lam * nx
                 vy += im * lam * ny
                 w += ii * rn * lam
-        angle = body.angle + da + w * h
-        body.angle = angle
-        r = body.center_of_gravity.rotated(angle)
-        body.position = (cog.x + dx + vx * h - r.x, cog.y + dy + vy * h - r.y)
-        body.velocity = (vx, vy)
-        body.angular_velocity = w
+        self._set_pose(i, cx + dx + vx * h, cy + dy + vy * h, angle + da + w * h)
+        self._set_velocity(i, vx, vy, w)
+
+    # ----- a part's pose and velocity, as Box2D's sweep holds them (the centre of gravity) --------
+    def _pose(self, i: int) -> tuple[float, float, float]:
+        if _FIELDS is None:  # pragma: no cover - other pymunk versions
+            body = self.bodies[i]
+            c = body.local_to_world(body.center_of_gravity)
+            return c.x, c.y, body.angle
+        _, _, p, _, a, _ = _FIELDS
+        raw = self._raw[i]
+        return raw[p], raw[p + 1], raw[a]
+
+    def _set_pose(self, i: int, x: float, y: float, angle: float) -> None:
+        if _FIELDS is None:  # pragma: no cover
+            body = self.bodies[i]
+            body.angle = angle
+            c = body.center_of_gravity.rotated(angle)
+            body.position = (x - c.x, y - c.y)
+            return
+        p = _FIELDS[2]
+        raw = self._raw[i]
+        raw[p] = x
+        raw[p + 1] = y
+        self._set_angle(self._handles[i], angle)  # sets a and the transform from p
+
+    def _velocity(self, i: int) -> tuple[float, float, float]:
+        if _FIELDS is None:  # pragma: no cover
+            body = self.bodies[i]
+            return body.velocity.x, body.velocity.y, body.angular_velocity
+        _, _, _, v, _, w = _FIELDS
+        raw = self._raw[i]
+        return raw[v], raw[v + 1], raw[w]
+
+    def _set_velocity(self, i: int, vx: float, vy: float, w: float) -> None:
+        if _FIELDS is None:  # pragma: no cover
+            body = self.bodies[i]
+            body.velocity, body.angular_velocity = (vx, vy), w
+            return
+        _, _, _, v, _, wi = _FIELDS
+        raw = self._raw[i]
+        raw[v] = vx
+        raw[v + 1] = vy
+        raw[wi] = w
 
     # ----- Box2D's position solver ------------------------------------------------------------
     def contacts(self) -> list[tuple]:
@@ -785,46 +860,6 @@ else:  # pragma: no cover - other pymunk versions: the public API
                     out.append((pt.point_a.x, pt.point_a.y, -cps.normal.x, -cps.normal.y, pt.distance,
                                 shape.friction * other.friction))
         return out
-
-
-def sweep_to_impact(body: pymunk.Body, cog0: tuple[float, float], angle0: float, target: float,
-                    deepest, margin: float, iterations: int = TOI_ITERATIONS) -> float | None:
-    """Box2D's time of impact of ``body`` swept straight from (``cog0``, ``angle0``) to where it is
-    now: the fraction of the sweep at which its rounded shapes first come within ``target`` (+ the
-    tolerance) of the terrain (``deepest()``: their smallest signed distance to it), with the body
-    placed there; None (the body left where it is) where Box2D finds no impact: the cores already
-    overlapping at the sweep's start (``margin`` is the shapes' rounding). An impact already at the
-    start gives 0."""
-    c = body.local_to_world(body.center_of_gravity)
-    cog1, angle1, origin1 = (c.x, c.y), body.angle, body.position
-
-    def place(alpha: float) -> None:
-        angle = angle0 + alpha * (angle1 - angle0)
-        body.angle = angle
-        r = body.center_of_gravity.rotated(angle)
-        body.position = (cog0[0] + alpha * (cog1[0] - cog0[0]) - r.x,
-                         cog0[1] + alpha * (cog1[1] - cog0[1]) - r.y)
-
-    place(0.0)
-    d0 = deepest()
-    if d0 <= -margin:  # cores overlap: Box2D gives up on continuous collision
-        body.angle, body.position = angle1, origin1
-        return None
-    if d0 < target + TOI_TOLERANCE:
-        return 0.0
-    lo, hi = 0.0, 1.0
-    for _ in range(iterations):
-        mid = 0.5 * (lo + hi)
-        place(mid)
-        d = deepest()
-        if d < target - TOI_TOLERANCE:
-            hi = mid
-        elif d > target + TOI_TOLERANCE:
-            lo = mid
-        else:
-            return mid
-    place(lo)
-    return lo
 
 
 def time_of_impact(body: pymunk.Body, cog0: tuple[float, float], angle0: float, target: float,

@@ -185,7 +185,8 @@ def _mixed_friction(box2d_friction: float) -> float:
 
 
 def build_walker(space: pymunk.Space, spec: BodySpec, x: float, ground_y: float,
-                 clearance: float = 0.0, *, root_height: float | None = None) -> Walker:
+                 clearance: float = 0.0, *, root_height: float | None = None,
+                 continuous_collision: bool = True) -> Walker:
     """Add `spec` to `space` at `x`; the root's origin goes `root_height` (default
     `spec.spawn_height`) above `ground_y`, or else the lowest point `clearance` above it.
     Parts with a `spawn_pose` are created there, joints open: the first step closes them."""
@@ -252,9 +253,9 @@ def build_walker(space: pymunk.Space, spec: BodySpec, x: float, ground_y: float,
 
     walker = Walker(spec, bodies, motors, motor_bodies, pivots)
     walker.solver.open_spawn = any(p.spawn_pose is not None for p in spec.parts)
-    # Box2D's continuous collision (box2d.py, Box2DStep._continuous), on the parts whose contacts
-    # are observed or end the episode; off: it halves Stump Tracks' steps/s (issue 23, item 5)
-    walker.solver.continuous = False
+    # Box2D's continuous collision (box2d.py, Box2DStep._continuous) for walkers, on the parts whose
+    # contacts are observed or end the episode
+    walker.solver.continuous = continuous_collision and spec.kind == "walker"
     walker.solver.toi_parts = [i for i, p in enumerate(spec.parts) if p.contact_sensor or p.critical]
     _track_contacts(space, spec, walker)
     return walker

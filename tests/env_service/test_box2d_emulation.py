@@ -266,9 +266,9 @@ def test_contact_margin_keeps_bare_polygon_mass_and_inertia():
 
 
 def test_continuous_collision_stops_feet_at_their_time_of_impact_and_reports_the_contact():
-    """Box2DStep.continuous (off by default, issue 23 item 5): a foot driven into the ground within a
-    step is sent back to Box2D's TOI target, its contact is reported in that step, and the run stays
-    deterministic."""
+    """Box2D's continuous collision (on for walkers, issue 23 item 5): a foot driven into the ground
+    within a step is sent back to Box2D's TOI target, its contact is reported in that step, and the
+    run stays deterministic."""
     import numpy as np
 
     from env_service.bodies.box2d import LINEAR_SLOP, TOI_TOLERANCE, _deepest, _terrain_near
@@ -277,7 +277,7 @@ def test_continuous_collision_stops_feet_at_their_time_of_impact_and_reports_the
     def run():
         env = StumpTracksEnv()
         env.reset(seed=3)
-        env.walker.solver.continuous = True
+        assert env.walker.solver.continuous
         rng = np.random.default_rng([3, 7])
         feet = [i for i, p in enumerate(env.body_spec.parts) if p.contact_sensor]
         flags, hits = [], 0
@@ -298,3 +298,47 @@ def test_continuous_collision_stops_feet_at_their_time_of_impact_and_reports_the
     hits, flags = run()
     assert hits > 0
     assert run() == (hits, flags)
+
+
+def test_continuous_collision_is_for_walkers_and_can_be_switched_off():
+    """Walkers get it in both envs; climbers, the fish and the amphibian never (the original's TOI
+    matters for feet landing, and their statistics agree without it); continuous_collision=False
+    gives the step without it: no impact ever, and a landing foot's contact a step later."""
+    import numpy as np
+
+    from env_service.parkour.env import ParkourEnv
+    from env_service.stump_tracks import StumpTracksEnv
+
+    for env, expected in [(StumpTracksEnv(), True), (ParkourEnv(), True), (StumpTracksEnv(body="amphibious_bipedal"), False),
+                          (ParkourEnv(body="fish"), False), (ParkourEnv(body="climbing_profile_chimpanzee"), False),
+                          (StumpTracksEnv(continuous_collision=False), False),
+                          (ParkourEnv(continuous_collision=False), False)]:
+        env.reset(seed=0)
+        assert env.walker.solver.continuous is expected, env.body_spec.name
+
+    from env_service.bodies.box2d import LINEAR_SLOP, TOI_TOLERANCE, _deepest, _terrain_near
+
+    def landings(continuous_collision):
+        """Steps that end with a foot past Box2D's TOI target yet not reported in contact, and
+        whether that foot's flag is up in the next step."""
+        env = StumpTracksEnv(continuous_collision=continuous_collision)
+        env.reset(seed=3)
+        solver = env.walker.solver
+        trigger = LINEAR_SLOP - env.body_spec.contact_margin + TOI_TOLERANCE
+        feet = [i for i, p in enumerate(env.body_spec.parts) if p.contact_sensor]
+        rng = np.random.default_rng([3, 7])
+        late, impacts, pending = [], 0, []
+        for _ in range(300):
+            obs, _, term, _, _ = env.step(rng.uniform(-1, 1, 4))
+            late.extend(obs[8 + 5 * k] == 1.0 for k in pending)
+            impacts += sum(solver.impacts)
+            pending = [k for k, i in enumerate(feet) if obs[8 + 5 * k] == 0.0
+                       and _deepest(solver._solid[i], _terrain_near(solver._solid[i])) < trigger]
+            if term:
+                break
+        return late, impacts
+
+    late_on, impacts_on = landings(True)
+    late_off, impacts_off = landings(False)
+    assert impacts_on > 0 and late_on == []
+    assert impacts_off == 0 and len(late_off) >= 3 and all(late_off)
