@@ -5,8 +5,12 @@
 task)`` plays one episode on a classic_bipedal StumpTracksEnv and returns its summary (return,
 steps, x, terminated, truncated, success, fell). ``GaitParams`` holds every gain and target
 (:data:`DEFAULT` is the tuned set); keyword overrides replace single fields. The gait is tuned for
-flat ground: it crosses a track without stumps with a successful return for most seeds (the
-tests check three), and it never learned to clear an obstacle.
+flat ground, by a (1+8) evolution strategy on 12 flat Stump Tracks seeds and 6 flat Parkour tracks
+with Box2D's continuous collision on: on stump-free tracks it finishes with a successful return
+18, 20 and 20 of seeds 0-19 at obstacle spacings 0, 3 and 6 (spacing 0 leaves the smallest
+bumps), and all 10 flat Parkour seeds; the same gait in the original TeachMyAgent (pybox2d)
+finishes 24 of 24 flat Stump Tracks seeds (the former tuning, made without continuous collision,
+finished 5 of 12 there). It never learned to clear an obstacle.
 
 The policy is a three-phase state machine over the legs' roles (one swings, the other stands),
 with PD control of joint-angle targets read from the observation:
@@ -51,28 +55,28 @@ class GaitParams:
     """Joint angles in radians (knee angles are the joint's own, not the observation's +1 offset);
     speeds ``vmax`` and ``v_ref`` in the observation's horizontal-velocity units (0.12 x m/s)."""
 
-    hip_swing: float = 0.914
-    knee_tuck: float = -1.594
-    knee_land: float = -1.024
-    hip_land: float = 0.114
-    behind: float = -0.088
-    knee_push: float = -0.119
-    push_done: float = -0.118
-    vmax: float = 0.177
-    ramp: float = 0.07
-    kp_hip: float = 1.202
-    kd_hip: float = 0.43
-    kp_knee: float = 3.425
-    kd_knee: float = 0.126
-    k_pitch: float = 1.496
-    k_omega: float = 1.348
-    k_vy: float = 7.171
-    start_knee: float = -1.164
-    min_swing: float = -0.035
-    scale: float = 0.655
-    v_ref: float = 0.52
-    k_place: float = 0.084
-    k_lean: float = 0.068
+    hip_swing: float = 0.953
+    knee_tuck: float = -1.607
+    knee_land: float = -0.977
+    hip_land: float = 0.061
+    behind: float = -0.1
+    knee_push: float = -0.111
+    push_done: float = -0.104
+    vmax: float = 0.199
+    ramp: float = 0.01
+    kp_hip: float = 0.927
+    kd_hip: float = 0.315
+    kp_knee: float = 3.488
+    kd_knee: float = 0.131
+    k_pitch: float = 1.292
+    k_omega: float = 0.995
+    k_vy: float = 8.049
+    start_knee: float = -0.723
+    min_swing: float = 0.0
+    scale: float = 0.595
+    v_ref: float = 0.635
+    k_place: float = 0.098
+    k_lean: float = 0.093
 
 
 DEFAULT = GaitParams()

@@ -26,15 +26,26 @@ behave as Box2D's:
 * ``end``: positions integrated with the solved velocities (Chipmunk's ``cpBodyUpdatePosition``,
   which also applies the contacts' pseudo-velocities: Chipmunk's contact correction, like Box2D's,
   moves bodies without giving them speed), then Box2D's position solver over the walker's joints,
-  in the order Box2D's island holds them (``island_order``), whenever a limit that was active in
-  the step is more than ``ANGULAR_SLOP`` (+ ``LIMIT_TOLERANCE``) past its limit.
+  in the order Box2D's island holds them (``island_order``). For walkers and the amphibian
+  (``joints_each_step``, set by ``build_walker``) it runs at every step, as Box2D's (at least one
+  iteration), and Chipmunk's pivots have no bias of their own: their drift within a step (the
+  anchors of a knee folding at 4 rad/s part by 1-2 mm a step) is closed there, without speed. When
+  Chipmunk's bias closed 11.8 % of that drift a step instead, through velocity, the pivots of a
+  limp walker's knees drifted 6 mm apart in 20 steps and its knees folded 0.013 rad further than
+  the original's (issue 23, item 4). For climbers it runs whenever a limit that was active in the
+  step is more than ``ANGULAR_SLOP`` (+ ``LIMIT_TOLERANCE``) past its limit, and their pivots keep
+  a small Chipmunk bias (``PIVOT_ERROR_BIAS``) that holds them within a millimetre or so between
+  repairs: their statistics agree with the original's that way, and the solver at every step
+  would cost them 16 % of their steps per second.
 
-What is not Box2D's, for speed (running Box2D's solver over every joint and contact at every step
-costs more in Python than the step it emulates, 15-20 % of a dry step): out of water, pivots keep a
-small Chipmunk bias (``PIVOT_ERROR_BIAS``) that holds them within a millimetre or so between
-repairs, and a repair runs at most ``REPAIR_ITERATIONS`` iterations; contacts keep Chipmunk's
-correction (outside the first steps); limit corrections are over-relaxed in repairs (the same
-fixed point in fewer iterations). In water (``exact``, set by the water while it acts on the
+What is not Box2D's, for speed: out of water the solver runs at most ``REPAIR_ITERATIONS``
+iterations (a step that starts with no limit past its stop needs one or two), and the limits'
+corrections are over-relaxed when a limit starts past its stop (the same fixed point in fewer
+iterations); contacts keep Chipmunk's correction (outside the first steps and the step after an
+impact). Our contacts in that solver at every step (as Box2D's) matched the limp knees as well but
+made the walker's hull bounce 8.6 cm when its knees reach their stops (walking task 0, seeds 0-19;
+the original's: none; ours with the contacts left to Chipmunk: none in 14 seeds of 20, at most
+4 cm), and cost over 30 % of a step. In water (``exact``, set by the water while it acts on the
 body) the solver runs over every joint at every step with pivots free of Chipmunk's bias, as
 Box2D's: there a pivot's bias velocity feeds drag and push, and the fish's strokes came out
 measurably different (a water step costs twice a dry one, so the solver adds only a few per cent). The first step of a body is Box2D's in full: no
@@ -74,9 +85,10 @@ ANGULAR_SLOP = 2.0 * math.pi / 180.0  # b2_angularSlop
 LINEAR_SLOP = 0.005  # b2_linearSlop, metres
 MAX_ANGULAR_CORRECTION = 8.0 * math.pi / 180.0  # b2_maxAngularCorrection, per iteration
 POSITION_ITERATIONS = 60  # the original's world.Step(1 / 50, 6 * 30, 2 * 30)
-# The repair of a limit overshoot in later steps (Box2DStep.end): at most this many iterations,
-# the limits' corrections over-relaxed by this factor (same fixed point, fewer Python iterations:
-# 7 instead of 12 on average under random actions, which keeps the step within its time budget).
+# The position solver of a dry step after the first (Box2DStep.end): at most this many iterations,
+# and a limit's correction over-relaxed by this factor when it starts past its stop (same fixed
+# point, fewer Python iterations: 7 instead of 12 on average under random actions, which keeps the
+# step within its time budget).
 REPAIR_ITERATIONS = 8
 REPAIR_RELAXATION = 1.8
 # While a climber holds or touches the terrain with a hand (Box2DStep.holding): the position solver
@@ -220,6 +232,7 @@ class Box2DStep:
         self._space_bias = None
         self._exact = False
         self._holding = False
+        self._joints_each_step = False
         self._pivot_bias = None  # the error bias Chipmunk's pivots have now (None: not set yet)
         for pivot in self.pivots:
             pivot.error_bias = NO_BIAS
@@ -317,7 +330,7 @@ class Box2DStep:
         """Chipmunk's corrections on or off: off (Box2D's position solver repairs) in the first steps,
         in water for the pivots (``exact``) and while ``holding``; on otherwise."""
         full = self.full_steps > 0 or self._holding or self._after_impact
-        bias = NO_BIAS if full or self._exact else PIVOT_ERROR_BIAS
+        bias = NO_BIAS if full or self._exact or self._joints_each_step else PIVOT_ERROR_BIAS
         if bias != self._pivot_bias:
             self._pivot_bias = bias
             for pivot in self.pivots:
@@ -340,6 +353,19 @@ class Box2DStep:
     def open_spawn(self, value: bool) -> None:
         self.impact_on_spawn = bool(value)
         self.full_steps = 2 if value else 1
+
+    @property
+    def joints_each_step(self) -> bool:
+        """Box2D's position solver over the joints at every step, Chipmunk's pivots without bias (walkers
+        and the amphibian; see the module's docstring)."""
+        return self._joints_each_step
+
+    @joints_each_step.setter
+    def joints_each_step(self, value: bool) -> None:
+        value = bool(value)
+        if value != self._joints_each_step:
+            self._joints_each_step = value
+            self._apply_biases()
 
     @property
     def exact(self) -> bool:
@@ -435,6 +461,10 @@ class Box2DStep:
                     return
         if self._exact:
             self.solve_positions(POSITION_ITERATIONS)
+        elif self._joints_each_step:
+            # Box2D's position solver runs at every step, at least one iteration: it closes the
+            # pivots' drift (1-2 mm a step at the knees of a folding leg) without giving speed
+            self.solve_positions(REPAIR_ITERATIONS)
         else:
             self.last_iterations = 0
 

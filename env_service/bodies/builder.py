@@ -256,6 +256,9 @@ def build_walker(space: pymunk.Space, spec: BodySpec, x: float, ground_y: float,
     # Box2D's continuous collision (box2d.py, Box2DStep._continuous) for walkers, on the parts whose
     # contacts are observed or end the episode
     walker.solver.continuous = continuous_collision and spec.kind == "walker"
+    # Box2D's position solver over the joints at every step (box2d.py): not for climbers, whose
+    # statistics agree without it and whose steps it would slow by 16 %
+    walker.solver.joints_each_step = spec.kind in ("walker", "amphibian")
     walker.solver.toi_parts = [i for i, p in enumerate(spec.parts) if p.contact_sensor or p.critical]
     _track_contacts(space, spec, walker)
     return walker

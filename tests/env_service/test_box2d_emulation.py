@@ -161,9 +161,11 @@ def test_a_limp_walker_folds_its_knees_in_parkour_as_the_originals():
     """Walking set task 0, seed 0, zero actions: the reset step closes the joints 0.5 m above the
     pad (the original: knees -0.181 / -0.236, hull 5.918 m); the walker lands on its legs, which
     fold (the original's knees at -1.529 at step 20, hull 5.329 m) onto their stops, where the hull
-    comes to rest (the original's at 5.251 m at step 50, without a bounce; ours bounces about 5 cm:
-    Chipmunk's solver converges more slowly on the heavy hull over the knee stops than Box2D's
-    block-solved revolute joint). Chipmunk's sub-steps left the knees straight at -0.065."""
+    comes to rest (the original's at 5.251 m at step 50, without a bounce; ours bounces 4 cm in this
+    seed, none in 14 of seeds 0-19: Chipmunk's solver converges more slowly on the heavy hull over
+    the knee stops than Box2D's block-solved revolute joint). Chipmunk's sub-steps left the knees
+    straight at -0.065; Chipmunk's bias on the pivots, instead of Box2D's position solver at every
+    step, folded them to -1.536 by step 20."""
     env = ParkourEnv(body="classic_bipedal")
     env.reset(seed=0, options={"task": load_test_set("parkour_walking")[0]})
     w = env.walker
@@ -175,6 +177,7 @@ def test_a_limp_walker_folds_its_knees_in_parkour_as_the_originals():
     for _ in range(50):
         env.step(np.zeros(4))
         hull.append(w.head.position.y)
+        _joints_closed(w)  # every step's position solver closes the pivots' drift (6 mm by step 20 without it)
         if len(hull) == 20:
             assert [_angle(w, j) for j in knees] == pytest.approx([-1.529, -1.529], abs=0.04)
             assert hull[-1] == pytest.approx(5.329, abs=0.02)

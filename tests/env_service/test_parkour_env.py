@@ -279,9 +279,9 @@ def test_reset_options_and_tasks_are_checked():
 
 @pytest.mark.parametrize("seed", [0, 1])
 def test_the_scripted_gait_crosses_a_flat_parkour_track(seed):
-    """Documented: seeds 0-9 all finish, returns 357.8-358.5 in 1,780-1,818 steps (measured with
-    the Box2D-order step; 354.7-355.3 in 1,865-1,899 with the former sub-steps), the gait reading
-    the Stump Tracks part of the observation."""
+    """Documented: seeds 0-9 all finish, returns 358.8-360.2 in 1,863-1,904 steps (the gait tuned
+    with Box2D's continuous collision; 357.8-358.5 in 1,780-1,818 with the former tuning and step),
+    the gait reading the Stump Tracks part of the observation."""
     from env_service.scripted_gait import ScriptedGait
     from env_service.video import StumpTracksView
 
@@ -293,5 +293,5 @@ def test_the_scripted_gait_crosses_a_flat_parkour_track(seed):
         obs, reward, term, trunc, info = env.step(policy(obs))
         if term or trunc:
             break
-    assert term and info["x"] > FINISH_X and 1700 < info["steps"] < 1900
-    assert 350.0 < info["return"] < 360.0 and info["success"]
+    assert term and info["x"] > FINISH_X and 1800 < info["steps"] < 1950
+    assert 355.0 < info["return"] < 362.0 and info["success"]
