@@ -19,9 +19,8 @@ of reset options and actions) is ``env_service.track_env.TrackEnv``'s, shared wi
 The task is set with set_task(...) or reset(options={"task": {...}}) and takes effect at that
 reset (set_task between resets applies to the next one). Each reset builds a fresh pymunk Space,
 single-threaded with the baseline solver, so a seed and a task give bitwise-identical episodes.
-``continuous_collision=False`` switches off Box2D's continuous collision for walkers
-(``bodies/box2d.py``): about 1.5 times the steps per second, with foot contact seen a step late
-and the falls and episode lengths of the original run without it.
+``physics="fast"`` steps walkers and the amphibian without Box2D's continuous collision and its
+position solver at every step (``track_env.PHYSICS``): faster, less like the original.
 """
 
 from __future__ import annotations
@@ -64,8 +63,8 @@ class StumpTracksEnv(TrackEnv):
 
     def __init__(self, body: str = "classic_bipedal", render_mode: str | None = None,
                  task: dict | None = None, max_episode_steps: int = MAX_EPISODE_STEPS,
-                 continuous_collision: bool = True):
-        super().__init__(render_mode, max_episode_steps, continuous_collision)
+                 physics: str = "box2d"):
+        super().__init__(render_mode, max_episode_steps, physics)
         self.body_spec = get_body(body)
         if self.body_spec.kind not in ("walker", "amphibian"):
             raise ValueError(f"body {body!r} is a {self.body_spec.kind}: Stump Tracks takes walkers and the "
@@ -133,7 +132,7 @@ class StumpTracksEnv(TrackEnv):
         self.stumps = generate_stumps(self._task, self.np_random)
         add_terrain(space, self.stumps)
         self.walker = build_walker(space, self.body_spec, SPAWN_X, TERRAIN_HEIGHT,
-                                   continuous_collision=self.continuous_collision)
+                                   fast=self.physics == "fast")
         push = self.np_random.uniform(-INITIAL_RANDOM, INITIAL_RANDOM)
         # Box2D applies this force for the first step; pymunk clears forces after each step.
         self.walker.head.apply_impulse_at_local_point((push * DT, 0.0))

@@ -30,19 +30,27 @@ from env_service.constants import FALL_REWARD, FPS, MAX_EPISODE_STEPS, SCALE
 from protocol.benchmark import SUCCESS_THRESHOLD
 
 
+# How a walker's or the amphibian's step follows Box2D's (bodies/box2d.py): "box2d" with its continuous
+# collision and its position solver over the joints at every step, as the original; "fast" without
+# them (about 1.8 times the steps per second on Stump Tracks, foot contact seen a step late, and the
+# falls, episode lengths and limp knees that measured apart from the original's; issue 23).
+PHYSICS = ("box2d", "fast")
+
+
 class TrackEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": FPS}
     finish_x: float
     _action_costs: list[float]
 
     def __init__(self, render_mode: str | None, max_episode_steps: int = MAX_EPISODE_STEPS,
-                 continuous_collision: bool = True):
+                 physics: str = "box2d"):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None")
         self.render_mode = render_mode
         self.max_episode_steps = int(max_episode_steps)
-        # Box2D's continuous collision for walkers (bodies/box2d.py): off trades fidelity for speed
-        self.continuous_collision = bool(continuous_collision)
+        if physics not in PHYSICS:
+            raise ValueError(f"physics must be one of {', '.join(PHYSICS)}, got {physics!r}")
+        self.physics = physics
         self.space = None  # the episode's pymunk Space, built at reset
         self.walker = None
         self.steps = 0

@@ -186,10 +186,11 @@ def _mixed_friction(box2d_friction: float) -> float:
 
 def build_walker(space: pymunk.Space, spec: BodySpec, x: float, ground_y: float,
                  clearance: float = 0.0, *, root_height: float | None = None,
-                 continuous_collision: bool = True) -> Walker:
+                 fast: bool = False) -> Walker:
     """Add `spec` to `space` at `x`; the root's origin goes `root_height` (default
     `spec.spawn_height`) above `ground_y`, or else the lowest point `clearance` above it.
-    Parts with a `spawn_pose` are created there, joints open: the first step closes them."""
+    Parts with a `spawn_pose` are created there, joints open: the first step closes them. `fast`:
+    without Box2D's continuous collision and its position solver over the joints at every step."""
     spec.validate()
     poses = initial_poses(spec)
     if root_height is None:
@@ -255,10 +256,10 @@ def build_walker(space: pymunk.Space, spec: BodySpec, x: float, ground_y: float,
     walker.solver.open_spawn = any(p.spawn_pose is not None for p in spec.parts)
     # Box2D's continuous collision (box2d.py, Box2DStep._continuous) for walkers, on the parts whose
     # contacts are observed or end the episode
-    walker.solver.continuous = continuous_collision and spec.kind == "walker"
+    walker.solver.continuous = not fast and spec.kind == "walker"
     # Box2D's position solver over the joints at every step (box2d.py): not for climbers, whose
     # statistics agree without it and whose steps it would slow by 16 %
-    walker.solver.joints_each_step = spec.kind in ("walker", "amphibian")
+    walker.solver.joints_each_step = not fast and spec.kind in ("walker", "amphibian")
     walker.solver.toi_parts = [i for i, p in enumerate(spec.parts) if p.contact_sensor or p.critical]
     _track_contacts(space, spec, walker)
     return walker

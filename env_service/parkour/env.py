@@ -29,8 +29,7 @@ catalogue name or a ``BodySpec``; ``lidar_fan`` overrides the body kind's fan (w
 climbers "up", fish and amphibian "full"), ``survival_steps`` the 600-step rule, and ``heights`` =
 (ground, ceiling) replaces the CPPN's track by a hand-made one (220 heights each;
 ``terrain.flat_heights()`` is a flat one), a hook for tests and custom tracks.
-``continuous_collision=False`` switches off Box2D's continuous collision for walkers (faster, less
-like the original: see ``StumpTracksEnv``). Each reset builds a fresh pymunk space, so a seed and a
+``physics="fast"`` is the faster step, less like the original (``track_env.PHYSICS``). Each reset builds a fresh pymunk space, so a seed and a
 task give bitwise-identical episodes.
 """
 
@@ -91,8 +90,8 @@ class ParkourEnv(TrackEnv):
     def __init__(self, body: str = "classic_bipedal", render_mode: str | None = None, task: dict | None = None,
                  max_episode_steps: int = MAX_EPISODE_STEPS, creepers_width: float = DEFAULT_CREEPERS_WIDTH,
                  terrain_cppn_scale: float = DEFAULT_CPPN_SCALE, lidar_fan: str | None = None,
-                 survival_steps: int = SURVIVAL_STEPS, heights=None, continuous_collision: bool = True):
-        super().__init__(render_mode, max_episode_steps, continuous_collision)
+                 survival_steps: int = SURVIVAL_STEPS, heights=None, physics: str = "box2d"):
+        super().__init__(render_mode, max_episode_steps, physics)
         if isinstance(body, BodySpec):
             body.validate()
             self.body_spec = spec = body
@@ -210,7 +209,7 @@ class ParkourEnv(TrackEnv):
             self.walker = build_walker(space, spec, SPAWN_X, self._hanging_ground_y(terrain.start_ceiling))
         else:
             self.walker = build_walker(space, spec, SPAWN_X, TERRAIN_HEIGHT, root_height=spec.parkour_spawn_height,
-                                       continuous_collision=self.continuous_collision)
+                                       fast=self.physics == "fast")
         self.contact_state = track_contacts(space, self.walker)
         self.grasping = Grasping(space, self.walker, self.terrain_shapes) if spec.grasp_sensors else None
         push = self.np_random.uniform(-INITIAL_PUSH, INITIAL_PUSH)

@@ -303,10 +303,10 @@ def test_continuous_collision_stops_feet_at_their_time_of_impact_and_reports_the
     assert run() == (hits, flags)
 
 
-def test_continuous_collision_is_for_walkers_and_can_be_switched_off():
+def test_continuous_collision_is_for_walkers_and_the_fast_physics_has_none():
     """Walkers get it in both envs; climbers, the fish and the amphibian never (the original's TOI
-    matters for feet landing, and their statistics agree without it); continuous_collision=False
-    gives the step without it: no impact ever, and a landing foot's contact a step later."""
+    matters for feet landing, and their statistics agree without it); physics="fast" gives the step
+    without it: no impact ever, and a landing foot's contact a step later."""
     import numpy as np
 
     from env_service.parkour.env import ParkourEnv
@@ -314,17 +314,18 @@ def test_continuous_collision_is_for_walkers_and_can_be_switched_off():
 
     for env, expected in [(StumpTracksEnv(), True), (ParkourEnv(), True), (StumpTracksEnv(body="amphibious_bipedal"), False),
                           (ParkourEnv(body="fish"), False), (ParkourEnv(body="climbing_profile_chimpanzee"), False),
-                          (StumpTracksEnv(continuous_collision=False), False),
-                          (ParkourEnv(continuous_collision=False), False)]:
+                          (StumpTracksEnv(physics="fast"), False), (ParkourEnv(physics="fast"), False)]:
         env.reset(seed=0)
         assert env.walker.solver.continuous is expected, env.body_spec.name
+        assert env.walker.solver.joints_each_step is (env.physics == "box2d" and env.body_spec.kind != "climber"
+                                                      and env.body_spec.kind != "swimmer")
 
     from env_service.bodies.box2d import LINEAR_SLOP, TOI_TOLERANCE, _deepest, _terrain_near
 
-    def landings(continuous_collision):
+    def landings(physics):
         """Steps that end with a foot past Box2D's TOI target yet not reported in contact, and
         whether that foot's flag is up in the next step."""
-        env = StumpTracksEnv(continuous_collision=continuous_collision)
+        env = StumpTracksEnv(physics=physics)
         env.reset(seed=3)
         solver = env.walker.solver
         trigger = LINEAR_SLOP - env.body_spec.contact_margin + TOI_TOLERANCE
@@ -341,7 +342,9 @@ def test_continuous_collision_is_for_walkers_and_can_be_switched_off():
                 break
         return late, impacts
 
-    late_on, impacts_on = landings(True)
-    late_off, impacts_off = landings(False)
+    late_on, impacts_on = landings("box2d")
+    late_off, impacts_off = landings("fast")
     assert impacts_on > 0 and late_on == []
     assert impacts_off == 0 and len(late_off) >= 3 and all(late_off)
+    with pytest.raises(ValueError, match="physics must be one of box2d, fast, got 'chipmunk'"):
+        StumpTracksEnv(physics="chipmunk")
