@@ -348,3 +348,15 @@ def test_continuous_collision_is_for_walkers_and_the_fast_physics_has_none():
     assert impacts_off == 0 and len(late_off) >= 3 and all(late_off)
     with pytest.raises(ValueError, match="physics must be one of box2d, fast, got 'chipmunk'"):
         StumpTracksEnv(physics="chipmunk")
+
+
+@pytest.mark.parametrize("body", ["climbing_profile_chimpanzee", "fish"])
+def test_the_physics_option_leaves_climbers_and_the_fish_alone(body):
+    """Neither continuous collision nor the per-step solver is theirs: both physics step them alike."""
+    def run(physics):
+        env = ParkourEnv(body=body, physics=physics)
+        env.reset(seed=1)
+        rng = np.random.default_rng(1)
+        return [env.step(rng.uniform(-1, 1, env.action_space.shape[0]))[0].tobytes() for _ in range(60)]
+
+    assert run("box2d") == run("fast")
