@@ -62,7 +62,8 @@ time of impact and its contact begins in that step, as Box2D's time of impact (T
 a landing foot sinks a median 3 cm into the ground's skin and its contact is seen a step late: Stump
 Tracks' walker reported foot contact on 0.886 of the steps' two feet against the original's 0.961,
 and the original with its continuous collision switched off gives what ours gave (issue 23, item 5).
-It costs Python work at every step (about a third of a dry step's time under random actions).
+Both cost Python work at every step: with them a Stump Tracks walker steps at 0.54 of the rate of
+the step without either (``TrackEnv(physics="fast")``, ``build_walker(fast=True)``).
 A climber's grasp sensors are bodies of their own joined to its hands (``add_attached``: a revolute
 joint in the position solver) and its grasps revolute joints to the world (``add_pin``); while a
 hand holds, lets go or touches the terrain (``holding``), every step runs the position solver over

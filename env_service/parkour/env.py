@@ -28,9 +28,9 @@ smoothing divisor are constructor options (0.25 and 10) that a task may override
 catalogue name or a ``BodySpec``; ``lidar_fan`` overrides the body kind's fan (walkers "down",
 climbers "up", fish and amphibian "full"), ``survival_steps`` the 600-step rule, and ``heights`` =
 (ground, ceiling) replaces the CPPN's track by a hand-made one (220 heights each;
-``terrain.flat_heights()`` is a flat one), a hook for tests and custom tracks.
-``physics="fast"`` is the faster step, less like the original (``track_env.PHYSICS``). Each reset builds a fresh pymunk space, so a seed and a
-task give bitwise-identical episodes.
+``terrain.flat_heights()`` is a flat one), a hook for tests and custom tracks. ``physics="fast"``
+is the faster step, less like the original (``track_env.PHYSICS``). Each reset builds a fresh
+pymunk space, so a seed and a task give bitwise-identical episodes.
 """
 
 from __future__ import annotations
