@@ -206,14 +206,17 @@ class TeacherClient(BufferedTeacher):
     # ------------------------------------------------------------------------------ tasks
 
     def report_steps(self, records: Iterable[StepRecord | Mapping[str, Any]]) -> None:
-        """Publish per-step records (for teachers that use them); not acknowledged."""
+        """Publish per-step records (for teachers that use them); not acknowledged, and never dropped:
+        the put waits while zenoh's queue is full (zenoh's default drops a put that waits over 1 ms,
+        which lost step batches on a loaded machine)."""
         items = [r if isinstance(r, StepRecord) else StepRecord(int(r["task_id"]), float(r["reward"]),
                                                                   bool(r["done"]), r.get("obs"))
                  for r in records]
         if not items:
             return
         if self._step_publisher is None:
-            self._step_publisher = self._require_session().declare_publisher(self.keys.teacher(self.curriculum, "step"))
+            self._step_publisher = self._require_session().declare_publisher(
+                self.keys.teacher(self.curriculum, "step"), congestion_control=zenoh.CongestionControl.BLOCK)
         self._step_publisher.put(StepBatch(self.client_id, self._step_seq, items).encode())
         self._step_seq += 1
 

@@ -69,7 +69,8 @@ def train(client: TeacherClient, episodes: int, length: int = 10) -> None:
                               "obs": [float(task.id), 0.5] if k == 0 else None} for k in range(length)])
         # the step batch (a put, not acknowledged) lands before the report (a query), as with a real
         # student whose episode takes longer than a put; on a loaded machine that needs waiting for
-        deadline = time.monotonic() + 10
+        # (once, with the whole suite beside two busy cores, over 10 s)
+        deadline = time.monotonic() + 30
         while client.stats()["step_records"] < landed:
             assert time.monotonic() < deadline, "the step records never reached the daemon"
             time.sleep(0.002)

@@ -6,6 +6,7 @@ import time
 
 import numpy as np
 import pytest
+import zenoh
 
 from protocol import (CurriculumExists, InvalidConfig, TeacherClient, TeacherUnavailable, UnknownCurriculum,
                       UnknownTask, UnknownTeacher)
@@ -131,6 +132,8 @@ def test_monitor_stream_and_step_records(daemon_in_process):
         while time.monotonic() < deadline and not (received and client.stats()["step_records"] == 2):
             time.sleep(0.05)
         assert client.stats()["step_records"] == 2
+        # a full queue makes the put wait, never drop the batch (zenoh's default for a put drops it)
+        assert client._step_publisher.congestion_control == zenoh.CongestionControl.BLOCK
     msg = received[-1]
     assert msg["curriculum"] == "mon" and len(msg["samples"]) == 10
     assert all(s == [0.0, 6.0] for s in msg["samples"])  # ADR's bounds are still the easy point
