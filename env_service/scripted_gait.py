@@ -7,7 +7,7 @@ steps, x, terminated, truncated, success, fell). ``GaitParams`` holds every gain
 (:data:`DEFAULT` is the tuned set); keyword overrides replace single fields. The gait is tuned for
 flat ground, by a (1+8) evolution strategy on 12 flat Stump Tracks seeds and 6 flat Parkour tracks
 with Box2D's continuous collision on: on stump-free tracks it finishes with a successful return
-18, 20 and 20 of seeds 0-19 at obstacle spacings 0, 3 and 6 (spacing 0 leaves the smallest
+19, 20 and 19 of seeds 0-19 at obstacle spacings 0, 3 and 6 (spacing 0 leaves the smallest
 bumps), and all 10 flat Parkour seeds; the same gait in the original TeachMyAgent (pybox2d)
 finishes 24 of 24 flat Stump Tracks seeds (the former tuning, made without continuous collision,
 finished 5 of 12 there). It never learned to clear an obstacle.

@@ -119,7 +119,7 @@ TOI_POSITION_ITERATIONS = 20
 TOI_VELOCITY_ITERATIONS = 8  # one body against its few contacts: converged long before Box2D's 180
 # The step after an impact: Box2D's position solver over joints and contacts, at most this many
 # iterations. Stump Tracks, 4 x 50 random-action episodes, foot contact left / right (the original
-# 0.476 / 0.486): 60 gave 0.478 / 0.455, 8 gave 0.492 / 0.470, 4 gave 0.497 / 0.470. Without that
+# 0.476 / 0.486): 60 gave 0.478 / 0.455, 8 gave 0.494 / 0.462, 4 gave 0.497 / 0.470. Without that
 # repair (Chipmunk's bias closes the joints): 0.472 / 0.444, total p 0.008 against the original.
 IMPACT_ITERATIONS = 8
 # ... over the joints and the contacts found at that step's start, as Box2D's solver has them (ours
@@ -526,10 +526,11 @@ class Box2DStep:
             return 0.0
         lo, d_lo, hi, d_hi = 0.0, d0, 1.0, d_end
         for k in range(TOI_ITERATIONS):
+            t = 0.5 * (lo + hi)
             if k % 2 == 0 and d_lo != math.inf:  # no contact at lo: nothing to interpolate
-                t = lo + (target - d_lo) * (hi - lo) / (d_hi - d_lo)
-            else:
-                t = 0.5 * (lo + hi)
+                secant = lo + (target - d_lo) * (hi - lo) / (d_hi - d_lo)
+                if lo < secant < hi:  # outside when the end itself is within the tolerance
+                    t = secant
             place(i, x0 + t * (x1 - x0), y0 + t * (y1 - y0), a0 + t * (a1 - a0))
             d = _deepest(shapes, terrain)
             if d < target - TOI_TOLERANCE:

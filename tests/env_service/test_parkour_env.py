@@ -279,7 +279,7 @@ def test_reset_options_and_tasks_are_checked():
 
 @pytest.mark.parametrize("seed", [0, 1])
 def test_the_scripted_gait_crosses_a_flat_parkour_track(seed):
-    """Documented: seeds 0-9 all finish, returns 358.8-360.2 in 1,863-1,904 steps (the gait tuned
+    """Documented: seeds 0-9 all finish, returns 358.8-359.9 in 1,872-1,919 steps (the gait tuned
     with Box2D's continuous collision; 357.8-358.5 in 1,780-1,818 with the former tuning and step),
     the gait reading the Stump Tracks part of the observation."""
     from env_service.scripted_gait import ScriptedGait
