@@ -350,6 +350,31 @@ def test_continuous_collision_is_for_walkers_and_the_fast_physics_has_none():
         StumpTracksEnv(physics="chipmunk")
 
 
+def test_a_time_of_impact_lies_within_the_step(monkeypatch):
+    """The sweep's root finder never leaves the step: a secant step past its end (the end already
+    within the TOI tolerance) gave 535 of 7,938 impacts a negative rest of the step."""
+    from env_service.bodies.box2d import Box2DStep
+
+    found, sweep = [], Box2DStep._sweep
+
+    def recording(self, *args):
+        alpha = sweep(self, *args)
+        if alpha is not None:
+            found.append(alpha)
+        return alpha
+
+    monkeypatch.setattr(Box2DStep, "_sweep", recording)
+    env = StumpTracksEnv()
+    env.reset(seed=0)
+    actions = np.random.default_rng(0).uniform(-1, 1, (3000, 4))
+    for k, action in enumerate(actions):
+        _, _, term, trunc, _ = env.step(action)
+        if term or trunc:
+            env.reset(seed=k)
+    assert len(found) > 500
+    assert all(0.0 <= alpha <= 1.0 for alpha in found)
+
+
 @pytest.mark.parametrize("body", ["climbing_profile_chimpanzee", "fish"])
 def test_the_physics_option_leaves_climbers_and_the_fish_alone(body):
     """Neither continuous collision nor the per-step solver is theirs: both physics step them alike."""
