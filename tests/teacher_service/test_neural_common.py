@@ -8,6 +8,7 @@ import builtins
 import multiprocessing
 import subprocess
 import sys
+import threading
 import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -248,11 +249,15 @@ def test_sigkill_mid_training_and_mid_value_query_then_restart_restores_exactly(
     from protocol.messages import ControlRequest
 
     calls = []
+    killed = threading.Event()
 
     def slow_values(tasks, obs):
         calls.append(len(tasks))
         if len(calls) == 1:
-            time.sleep(4.0)  # the daemon is killed while it waits for this answer
+            # the daemon is killed while it waits for this answer; the answer then goes nowhere, and
+            # the client's zenoh thread is free for the restarted daemon's question (a fixed sleep
+            # here made that question wait past the daemon's 2 s value timeout on a loaded machine)
+            killed.wait(30)
         return 50.0 - 5.0 * tasks[:, 0]
 
     def connect(name):
@@ -288,6 +293,7 @@ def test_sigkill_mid_training_and_mid_value_query_then_restart_restores_exactly(
             time.sleep(0.02)
         assert spdl.describe()["teacher"]["state"]["waiting_for_values"]
         daemon_process.kill()
+        killed.set()
         daemon_process.extra_args += ["--retain", "all"]  # keep every log segment: the test replays the whole log
         daemon_process.start()
         gan.wait_until_ready(20)
