@@ -797,18 +797,8 @@ class Box2DStep:
                 break
         self.last_iterations = done
         for i in range(n):
-            if cx[i] == x0[i] and cy[i] == y0[i] and ang[i] == a0[i]:
-                continue
-            if _FIELDS is None:  # pragma: no cover
-                body = self.bodies[i]
-                body.angle = ang[i]
-                c = body.center_of_gravity.rotated(ang[i])
-                body.position = (cx[i] - c.x, cy[i] - c.y)
-            else:
-                r = raw[i]
-                r[p] = cx[i]
-                r[p + 1] = cy[i]
-                self._set_angle(self._handles[i], ang[i])  # sets a and the transform from p
+            if cx[i] != x0[i] or cy[i] != y0[i] or ang[i] != a0[i]:
+                self._set_pose(i, cx[i], cy[i], ang[i])
         return done
 
     def _solve_pin(self, cx, cy, ang, ia, lax, lay, wx, wy) -> bool:
